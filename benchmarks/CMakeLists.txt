@@ -1,0 +1,1 @@
+# Google Benchmark kernels: one executable per module, added as modules land.

@@ -1,0 +1,30 @@
+// SHA-256 content hashes (OpenSSL) for cache keys and file identity.
+#pragma once
+
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <string_view>
+
+namespace mavis {
+
+class Sha256 {
+ public:
+  Sha256();
+  ~Sha256();
+  Sha256(const Sha256&) = delete;
+  Sha256& operator=(const Sha256&) = delete;
+
+  void Update(std::string_view bytes);
+  std::string HexDigest();  // finalises; the object must not be updated afterwards
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+std::string Sha256Hex(std::string_view bytes);
+// Hash of a file's bytes; of a folder, of its sorted relative paths and file hashes.
+std::string Sha256OfPath(const std::filesystem::path& path);
+
+}  // namespace mavis

@@ -1,0 +1,5 @@
+foreach(module core datasets capture quality recon splatting flight pipeline apps e2e)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+    add_subdirectory(${module})
+  endif()
+endforeach()

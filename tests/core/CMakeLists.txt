@@ -1,0 +1,1 @@
+mavis_test(core_test SOURCES camera_test.cc ply_test.cc fs_test.cc DEPS mavis_core)
