@@ -1,8 +1,13 @@
 # Helpers that keep every module's CMakeLists to a few lines.
 
-# mavis_library(NAME SOURCES ... DEPS ...): library mavis_NAME, includes rooted at the repo.
+# mavis_library(NAME [SOURCES ...] DEPS ...): library mavis_NAME, includes rooted at the repo.
+# Without SOURCES it takes every .cc below the module folder, so parallel work on one
+# module never edits the same list.
 function(mavis_library name)
   cmake_parse_arguments(ARG "" "" "SOURCES;DEPS;PRIVATE_DEPS" ${ARGN})
+  if(NOT ARG_SOURCES)
+    file(GLOB_RECURSE ARG_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
+  endif()
   add_library(mavis_${name} ${ARG_SOURCES})
   target_include_directories(mavis_${name} PUBLIC ${PROJECT_SOURCE_DIR})
   target_link_libraries(mavis_${name} PUBLIC ${ARG_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})

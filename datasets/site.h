@@ -7,6 +7,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
 #include "core/rigid3.h"
@@ -58,6 +59,12 @@ struct Site {
   std::vector<Material> materials;
   std::vector<SiteInstance> instances;
 };
+
+// The JSON form used in site.json and in the segment stage's instances.json:
+// {"id", "class" ("column"|"wall"|"ground"|"roof"|"other"), "round", "centre", "normal", "yaw",
+//  "size", "bbox_min", "bbox_max"}; reading throws InputError naming `where` and the field.
+nlohmann::json InstanceToJson(const SiteInstance& instance);
+SiteInstance InstanceFromJson(const nlohmann::json& json, const std::string& where);
 
 // Site folder: mesh.ply (x y z u v; faces vertex_indices label instance material), site.json,
 // materials/<name>.png. Reading validates and throws InputError naming the file and field.

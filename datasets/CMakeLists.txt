@@ -1,0 +1,2 @@
+mavis_library(datasets
+  DEPS mavis_core opencv_imgproc)

@@ -1,0 +1,3 @@
+# Perception and planning/control each keep their own list.
+include(${CMAKE_CURRENT_SOURCE_DIR}/perception.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/planning.cmake OPTIONAL)

@@ -1,0 +1,221 @@
+#include "pipeline/engine.h"
+
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <fstream>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "core/fs.h"
+
+namespace mavis {
+namespace {
+namespace fs = std::filesystem;
+
+std::atomic<int> g_runs{0};
+
+// Test stage types: "write" copies its parameter text (and its input's text) to out.txt;
+// "slow" writes a file, then sleeps for params.seconds before finishing.
+void RegisterTestStages() {
+  RegisterStageType({"write", 1, [](const StageContext& ctx) {
+                       ++g_runs;
+                       std::string text = ctx.params.value("text", "");
+                       for (const auto& [name, dir] : ctx.inputs) text += "+" + ReadTextFile(dir / "out.txt");
+                       for (const auto& [name, file] : ctx.files) text += "+" + ReadTextFile(file);
+                       WriteFileAtomic(ctx.out_dir / "out.txt", text);
+                       return nlohmann::json{{"length", text.size()}};
+                     }});
+  RegisterStageType({"slow", 1, [](const StageContext& ctx) {
+                       ++g_runs;
+                       WriteFileAtomic(ctx.out_dir / "partial.txt", "half");
+                       const auto start = std::chrono::steady_clock::now();
+                       std::this_thread::sleep_for(std::chrono::duration<double>(ctx.params.value("seconds", 0.0)));
+                       const auto end = std::chrono::steady_clock::now();
+                       WriteFileAtomic(ctx.out_dir / "out.txt", "slow");
+                       using us = std::chrono::microseconds;
+                       return nlohmann::json{
+                           {"start_us", std::chrono::duration_cast<us>(start.time_since_epoch()).count()},
+                           {"end_us", std::chrono::duration_cast<us>(end.time_since_epoch()).count()}};
+                     }});
+  RegisterStageType({"fail", 1, [](const StageContext&) -> nlohmann::json { ThrowInput("stage failed on purpose"); }});
+}
+
+class Engine : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    RegisterTestStages();
+    work_ = fs::temp_directory_path() / ("mavis_engine_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    fs::remove_all(work_);
+    options_.work = work_;
+  }
+  std::vector<StageOutcome> Run(const std::vector<StageSpec>& specs) {
+    WorkLock lock(work_);
+    RemoveStaleStaging(work_);
+    auto executor = MakeLocalExecutor(2);
+    return RunStages(specs, options_, *executor);
+  }
+  std::vector<StageSpec> Chain(const std::string& text) {
+    return {{"a", "write", {{"text", text}}, {}, {}}, {"b", "write", {{"text", "b"}}, {{"in", "a"}}, {}}};
+  }
+  int CountStaging() {
+    int n = 0;
+    for (const auto& e : fs::recursive_directory_iterator(work_)) n += e.path().filename().string().find(".tmp-") != std::string::npos;
+    return n;
+  }
+  static int CountFiles(const fs::path& dir) {
+    if (!fs::exists(dir)) return 0;
+    int n = 0;
+    for (const auto& e : fs::recursive_directory_iterator(dir)) n += e.is_regular_file();
+    return n;
+  }
+  fs::path work_;
+  RunOptions options_;
+};
+
+TEST_F(Engine, SecondRunIsCachedAndKeysFollowInputs) {
+  g_runs = 0;
+  auto first = Run(Chain("x"));
+  ASSERT_EQ(first.size(), 2u);
+  EXPECT_FALSE(first[0].cached);
+  EXPECT_EQ(ReadTextFile(first[1].dir / "out.txt"), "b+x");
+  EXPECT_EQ(first[1].manifest["inputs"]["in"]["key"], first[0].key);
+  EXPECT_EQ(first[0].manifest["metrics"]["length"], 1);
+  EXPECT_EQ(g_runs, 2);
+
+  auto second = Run(Chain("x"));
+  EXPECT_TRUE(second[0].cached && second[1].cached);
+  EXPECT_EQ(g_runs, 2);
+  EXPECT_EQ(second[1].key, first[1].key);
+
+  // A changed parameter upstream changes both keys; the status shows the old ones stale.
+  auto changed = Run(Chain("y"));
+  EXPECT_NE(changed[0].key, first[0].key);
+  EXPECT_NE(changed[1].key, first[1].key);
+  EXPECT_EQ(g_runs, 4);
+}
+
+TEST_F(Engine, StatusReportsCachedStaleAndMissing) {
+  const fs::path input = work_.string() + "_input.txt";
+  WriteFileAtomic(input, "one");
+  std::vector<StageSpec> specs = {{"read", "write", {{"text", "r"}}, {}, {{"file", input}}},
+                                  {"after", "write", {}, {{"in", "read"}}, {}}};
+  Run(specs);
+  auto status = WorkStatus(work_);
+  ASSERT_EQ(status.size(), 2u);
+  EXPECT_EQ(status[0].state, StageState::kCached);
+  EXPECT_EQ(status[1].manifest["metrics"]["length"], 6);
+  WriteFileAtomic(input, "two");  // the input file changed: both stages are stale
+  status = WorkStatus(work_);
+  EXPECT_EQ(status[0].state, StageState::kStale);
+  EXPECT_EQ(status[1].state, StageState::kStale);
+  fs::remove_all(work_ / "after");
+  EXPECT_EQ(WorkStatus(work_)[1].state, StageState::kMissing);
+}
+
+TEST_F(Engine, ForceRedoesOneStage) {
+  g_runs = 0;
+  Run(Chain("x"));
+  options_.force = {"a"};
+  auto again = Run(Chain("x"));
+  EXPECT_FALSE(again[0].cached);
+  EXPECT_TRUE(again[1].cached);
+  EXPECT_EQ(g_runs, 3);
+}
+
+TEST_F(Engine, FailureStopsDependentsOnlyAndWritesNothing) {
+  std::vector<StageSpec> specs = {{"bad", "fail", {}, {}, {}},
+                                  {"after_bad", "write", {}, {{"in", "bad"}}, {}},
+                                  {"independent", "write", {{"text", "ok"}}, {}, {}}};
+  EXPECT_THROW(Run(specs), InputError);
+  EXPECT_EQ(CountFiles(work_ / "bad"), 0);
+  EXPECT_EQ(CountFiles(work_ / "after_bad"), 0);
+  EXPECT_TRUE(fs::exists(work_ / "independent"));
+  EXPECT_EQ(CountStaging(), 0);
+}
+
+TEST_F(Engine, GraphErrorsAreInputErrors) {
+  EXPECT_THROW(Run({{"a", "write", {}, {{"in", "nope"}}, {}}}), InputError);
+  EXPECT_THROW(Run({{"a", "write", {}, {}, {}}, {"a", "write", {}, {}, {}}}), InputError);
+  EXPECT_THROW(Run({{"a", "no-such-type", {}, {}, {}}}), InputError);
+  EXPECT_THROW(Run({{"a", "write", {}, {{"in", "b"}}, {}}, {"b", "write", {}, {{"in", "a"}}, {}}}), InputError);
+}
+
+TEST_F(Engine, IndependentStagesRunInParallel) {
+  std::vector<StageSpec> specs = {{"s1", "slow", {{"seconds", 0.3}}, {}, {}}, {"s2", "slow", {{"seconds", 0.3}, {"n", 2}}, {}, {}}};
+  auto out = Run(specs);
+  const auto& m1 = out[0].manifest["metrics"];
+  const auto& m2 = out[1].manifest["metrics"];
+  // The two sleeps overlap in time.
+  EXPECT_LT(m1["start_us"].get<long long>(), m2["end_us"].get<long long>());
+  EXPECT_LT(m2["start_us"].get<long long>(), m1["end_us"].get<long long>());
+}
+
+TEST_F(Engine, SigkillMidStageLeavesNoPartialStageAndTheNextRunCompletes) {
+  std::vector<StageSpec> specs = {{"first", "write", {{"text", "1"}}, {}, {}},
+                                  {"slow", "slow", {{"seconds", 30.0}}, {{"in", "first"}}, {}}};
+  fs::create_directories(work_);
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    try {
+      Run(specs);
+    } catch (...) {
+    }
+    _exit(0);
+  }
+  // Wait until the slow stage has started writing into its staging folder, then kill.
+  bool started = false;
+  for (int i = 0; i < 600 && !started; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    if (fs::exists(work_ / "slow")) {
+      for (const auto& e : fs::recursive_directory_iterator(work_ / "slow")) started |= e.path().filename() == "partial.txt";
+    }
+  }
+  ASSERT_TRUE(started);
+  ::kill(child, SIGKILL);
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status));
+  EXPECT_GT(CountStaging(), 0);  // the killed stage left only a hidden staging folder
+
+  specs[1].params["seconds"] = 0.0;  // next run: same graph, a fast slow stage
+  auto out = Run(specs);
+  EXPECT_TRUE(out[0].cached);
+  EXPECT_FALSE(out[1].cached);
+  EXPECT_EQ(ReadTextFile(out[1].dir / "out.txt"), "slow");
+  EXPECT_EQ(CountStaging(), 0);
+}
+
+TEST_F(Engine, SecondRunOnTheSameWorkFolderIsRefused) {
+  fs::create_directories(work_);
+  int ready[2];
+  ASSERT_EQ(pipe(ready), 0);
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    WorkLock lock(work_);
+    [[maybe_unused]] auto n = write(ready[1], "x", 1);
+    std::this_thread::sleep_for(std::chrono::seconds(30));
+    _exit(0);
+  }
+  char c;
+  ASSERT_EQ(read(ready[0], &c, 1), 1);
+  try {
+    WorkLock lock(work_);
+    ADD_FAILURE() << "a second lock was granted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("in use by another mavis run (pid"), std::string::npos) << e.what();
+  }
+  ::kill(child, SIGKILL);
+  ::waitpid(child, nullptr, 0);
+  WorkLock after(work_);  // the kernel released the dead holder's lock
+}
+
+}  // namespace
+}  // namespace mavis
