@@ -1,6 +1,8 @@
 // The capture log: camera frames with poses, IMU and LiDAR of one flight (docs/formats.md).
 #pragma once
 
+#include <array>
+#include <cstdint>
 #include <filesystem>
 #include <limits>
 #include <memory>
@@ -9,6 +11,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
 #include "core/camera.h"
@@ -35,6 +38,13 @@ struct ImuSample {
   Eigen::Vector3d gyro = Eigen::Vector3d::Zero();   // rad/s, body frame
 };
 
+// A point of the sparse structure (e.g. COLMAP's points3D), in the world frame.
+struct SparsePoint {
+  Eigen::Vector3d xyz = Eigen::Vector3d::Zero();
+  std::array<std::uint8_t, 3> rgb{};
+  double error = -1.0;  // mean reprojection error in pixels, -1 when unknown
+};
+
 struct CaptureLog {
   Camera camera;
   double frame_rate = 10.0;      // Hz
@@ -43,11 +53,22 @@ struct CaptureLog {
   std::vector<CaptureFrame> frames;
   std::vector<ImuSample> imu;
   std::vector<std::string> lidar;  // lidar/ frame files, relative paths, time-ordered
+  std::vector<SparsePoint> sparse_points;  // sparse.ply, optional (imported models carry one)
 };
 
 // Reads and validates a log folder; throws InputError naming the file, line and field
 // (missing keys, NaN poses, image paths escaping the folder, frames without poses).
 CaptureLog ReadCaptureLog(const std::filesystem::path& dir);
+
+// The camera object of capture.json: {"model", "width", "height", "params"}; reading throws
+// InputError naming `where` and the key.
+nlohmann::json CameraToJson(const Camera& camera);
+Camera CameraFromJson(const nlohmann::json& json, const std::string& where);
+
+// sparse.ply: vertex x y z (double), red green blue (uchar), error (double); colour and error
+// are optional on read. Atomic write.
+std::vector<SparsePoint> ReadSparsePoints(const std::filesystem::path& path);
+void WriteSparsePoints(const std::filesystem::path& path, const std::vector<SparsePoint>& points);
 
 // Absolute path of a frame's image.
 std::filesystem::path FrameImagePath(const std::filesystem::path& dir, const CaptureFrame& frame);
@@ -61,7 +82,8 @@ class CaptureLogWriter {
 
   // Folder to write extra files into (lidar/, ground-truth images); relative paths match the final log.
   const std::filesystem::path& staging_dir() const;
-  // Writes `image` as frames/<id>.png (or frame.image when set) and records the frame.
+  // Writes `image` as frames/<id>.png (or frame.image when set) and records the frame. An empty
+  // `image` means the file is already in staging_dir() at frame.image (e.g. copied by an import).
   void AddFrame(CaptureFrame frame, const cv::Mat& image);
   void Finish(CaptureLog metadata);  // metadata.frames is ignored: the added frames are used
 

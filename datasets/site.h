@@ -28,7 +28,10 @@ struct Material {
 // Triangle mesh with one vertex set per face corner group; uv in texture repeats.
 struct SiteMesh {
   std::vector<Eigen::Vector3f> vertices;
-  std::vector<Eigen::Vector2f> uv;           // per vertex
+  // Per vertex, in texture repeats with image axes: u right, v down the image (texture row =
+  // frac(v) * rows, row 0 = the PNG's top row), so uploading rows in order and sampling
+  // (u, v) with GL_REPEAT is correct. Vertical faces: v = -z / metres_per_texture.
+  std::vector<Eigen::Vector2f> uv;
   std::vector<Eigen::Vector3i> faces;
   std::vector<std::uint8_t> face_label;      // Label
   std::vector<std::int32_t> face_instance;   // -1 for none

@@ -53,9 +53,10 @@ class SlurmExecutor : public Executor {
                           options_.cpus_per_task, options_.time_limit);
       text += fmt::format("#SBATCH --output={}\n", (dir / (name + ".out")).string());
       if (!options_.partition.empty()) text += "#SBATCH --partition=" + options_.partition + "\n";
-      text += "set -e\nexec";
-      for (const auto& arg : job.command) text += " " + ShellQuote(arg);
-      text += fmt::format(" --threads {}\n", options_.cpus_per_task);
+      // The global --threads goes before the subcommand: the job uses the CPUs it was given.
+      text += "set -e\nexec " + ShellQuote(job.command.at(0)) + fmt::format(" --threads {}", options_.cpus_per_task);
+      for (std::size_t i = 1; i < job.command.size(); ++i) text += " " + ShellQuote(job.command[i]);
+      text += "\n";
       WriteFileAtomic(script, text);
       std::string deps;
       for (const auto& after : job.after) {

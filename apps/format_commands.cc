@@ -1,0 +1,55 @@
+// `mavis import` and `mavis export`: capture logs from and to COLMAP, nerfstudio and image folders.
+#include <memory>
+
+#include "apps/command.h"
+#include "datasets/import_export.h"
+
+namespace mavis {
+namespace {
+
+struct ImportCommand {
+  ImportOptions options;
+  std::string in, out, images, poses;
+};
+
+struct ExportCommand {
+  ExportOptions options;
+  std::string log, out;
+};
+
+void Setup(CLI::App& app) {
+  auto* imp = app.add_subcommand("import", "Make a capture log from a COLMAP model, a nerfstudio folder or images + TUM poses");
+  auto in = std::make_shared<ImportCommand>();
+  imp->add_option("--from", in->options.from, "Source format")->required()->check(CLI::IsMember({"colmap", "nerfstudio", "images"}));
+  imp->add_option("--in", in->in, "Dataset folder")->required();
+  imp->add_option("--out", in->out, "Capture log folder to create")->required();
+  imp->add_option("--images", in->images, "colmap: image folder (default IN/images, else IN)");
+  imp->add_option("--poses", in->poses, "images: TUM file of world_from_cam poses, one per image in name order (default IN/poses.tum)");
+  imp->add_option("--camera", in->options.camera, "images: intrinsics \"MODEL W H P1,P2,...\" (default IN/camera.json)");
+  imp->add_option("--frame-rate", in->options.frame_rate, "Hz; timestamps for sources without them")->capture_default_str();
+  imp->add_flag("--link", in->options.link_images, "Hard-link images instead of copying them");
+  imp->add_flag("--force", in->options.force, "Replace OUT if it exists");
+  imp->callback([in] {
+    in->options.in = in->in;
+    in->options.images = in->images;
+    in->options.poses = in->poses;
+    ImportCaptureLog(in->options, in->out);
+  });
+
+  auto* exp = app.add_subcommand("export", "Write a capture log as a COLMAP model or a nerfstudio folder");
+  auto ex = std::make_shared<ExportCommand>();
+  exp->add_option("--to", ex->options.to, "Target format")->required()->check(CLI::IsMember({"colmap", "nerfstudio"}));
+  exp->add_option("--log", ex->log, "Capture log folder")->required();
+  exp->add_option("--out", ex->out, "Folder to create")->required();
+  exp->add_flag("--link", ex->options.link_images, "Hard-link images instead of copying them");
+  exp->add_flag("--force", ex->options.force, "Replace OUT if it exists");
+  exp->callback([ex] {
+    RequireExisting(ex->log, "--log");
+    ExportCaptureLog(ex->log, ex->out, ex->options);
+  });
+}
+
+MAVIS_COMMAND(10, Setup);
+
+}  // namespace
+}  // namespace mavis

@@ -1,0 +1,158 @@
+// mavis splat train|render|eval: CPU 3D Gaussian Splatting of a capture log, COLMAP or nerfstudio folder.
+#include <filesystem>
+#include <iostream>
+
+#include "apps/command.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/image.h"
+#include "splatting/data.h"
+#include "splatting/trainer.h"
+
+namespace mavis {
+namespace {
+
+struct SplatArgs {
+  SplatOptions options;
+  SplatDataOptions data;
+  std::string data_path, out, points, cache, model, config;
+  bool all_views = false;
+};
+
+void AddDataOptions(CLI::App* cmd, SplatArgs* a) {
+  cmd->add_option("--data", a->data_path, "Capture log, refine view set (views/ID.json), COLMAP or nerfstudio folder")->required();
+  cmd->add_option("--downscale", a->data.downscale, "Train at 1/N of the image size")->capture_default_str();
+  cmd->add_option("--instance", a->data.instance, "Capture log: only frames and points of this instance (-1: all)")
+      ->capture_default_str();
+  cmd->add_option("--cache", a->cache, "Folder of decoded images reused across runs (default OUT/cache)");
+}
+
+TrainingData Load(SplatArgs& a, const std::filesystem::path& default_cache) {
+  a.data.data = a.data_path;
+  a.data.points = a.points;
+  a.data.cache_dir = a.cache.empty() ? default_cache : std::filesystem::path(a.cache);
+  return LoadTrainingData(a.data);
+}
+
+std::vector<const TrainingView*> HeldOut(const TrainingData& data, int test_every, bool all) {
+  std::vector<const TrainingView*> views;
+  for (std::size_t i = 0; i < data.views.size(); ++i) {
+    if (all || (test_every > 0 && i % test_every == 0)) views.push_back(&data.views[i]);
+  }
+  return views;
+}
+
+void Setup(CLI::App& app) {
+  auto* splat = app.add_subcommand("splat", "3D Gaussian Splatting on the CPU: train, render, eval");
+  splat->require_subcommand(1);
+
+  auto* train = splat->add_subcommand("train", "Train a 3DGS model; writes model.ply, metrics.json, renders/");
+  auto ta = std::make_shared<SplatArgs>();
+  SplatOptions& o = ta->options;
+  AddDataOptions(train, ta.get());
+  train->add_option("--out", ta->out, "Output folder")->required();
+  train->add_option("--config", ta->config, "JSON file of SplatOptions (flags given here override it)");
+  train->add_option("--points", ta->points, "Initial points PLY (x y z [red green blue]); default random or the dataset's");
+  train->add_option("--iterations", o.iterations, "Optimisation steps")->capture_default_str();
+  train->add_option("--max-gaussians", o.max_gaussians, "Cap on the number of Gaussians (0 = none)")->capture_default_str();
+  train->add_option("--sh-degree", o.sh_degree, "Highest spherical-harmonics degree")->capture_default_str();
+  train->add_option("--random-init", o.random_init, "Gaussians of a random initialisation")->capture_default_str();
+  train->add_option("--test-every", o.test_every, "Hold out every N-th view (0: none)")->capture_default_str();
+  train->add_option("--seed", o.seed, "Random seed")->capture_default_str();
+  train->add_option("--checkpoint-every", o.checkpoint_every, "Iterations between checkpoints")->capture_default_str();
+  train->add_option("--densify-until", o.densify_until, "Last densification iteration")->capture_default_str();
+  train->add_option("--background", o.background, "Background colour r g b in [0, 1]")->expected(3);
+  train->add_flag("--resume", o.resume, "Continue from OUT/checkpoint.bin");
+  train->add_flag("!--no-renders", o.write_renders, "Do not write renders of the test views");
+  train->callback([ta, train] {
+    const std::filesystem::path out = ta->out;
+    if (!ta->config.empty()) {
+      RequireExisting(ta->config, "--config");
+      SplatOptions from_file;
+      try {
+        from_file = nlohmann::json::parse(ReadTextFile(ta->config)).get<SplatOptions>();
+      } catch (const nlohmann::json::exception& e) {
+        ThrowInput("{}: {}", ta->config, e.what());
+      }
+      // Flags given on the command line win over the file.
+      nlohmann::json merged = from_file, flags = ta->options;
+      for (const char* key : {"iterations", "max_gaussians", "sh_degree", "random_init", "test_every", "seed",
+                              "checkpoint_every", "densify_until", "background", "resume", "write_renders"}) {
+        const std::string flag = std::string("--") + key;
+        std::string dashed = flag;
+        for (char& c : dashed) c = c == '_' ? '-' : c;
+        if (train->count(dashed) > 0 || (std::string(key) == "write_renders" && train->count("--no-renders") > 0)) merged[key] = flags[key];
+      }
+      ta->options = merged.get<SplatOptions>();
+    }
+    ta->options.Check();
+    const TrainingData data = Load(*ta, out / "cache");
+    const nlohmann::json m = TrainSplat(ta->options, data, out);
+    std::cout << fmt::format("trained {} Gaussians in {} iterations ({:.0f} s); held-out PSNR {} SSIM {} on {} views; wrote {}\n",
+                             m["gaussians"].get<std::size_t>(), m["iterations"].get<int>(), m["seconds"].get<double>(),
+                             m["psnr"].is_null() ? "n/a" : fmt::format("{:.2f}", m["psnr"].get<double>()),
+                             m["ssim"].is_null() ? "n/a" : fmt::format("{:.4f}", m["ssim"].get<double>()),
+                             m["test_views"].get<std::size_t>(), (out / "model.ply").string());
+  });
+
+  auto* render = splat->add_subcommand("render", "Render a model from every view of a dataset into OUT/<view>.png");
+  auto ra = std::make_shared<SplatArgs>();
+  AddDataOptions(render, ra.get());
+  render->add_option("--model", ra->model, "Model PLY (Inria 3DGS layout)")->required();
+  render->add_option("--out", ra->out, "Output folder")->required();
+  render->add_option("--sh-degree", ra->options.sh_degree, "SH degree to evaluate")->capture_default_str();
+  render->add_option("--background", ra->options.background, "Background colour r g b in [0, 1]")->expected(3);
+  render->callback([ra] {
+    RequireExisting(ra->model, "--model");
+    ra->options.Check();
+    const Gaussians model = ReadGaussiansPly(ra->model);
+    const std::filesystem::path out = ra->out;
+    const TrainingData data = Load(*ra, out / "cache");
+    StagingDir staging(out / "renders");
+    RasterState<float> state;
+    std::vector<float> image;
+    const float bg[3] = {float(ra->options.background[0]), float(ra->options.background[1]), float(ra->options.background[2])};
+    for (const TrainingView& v : data.views) {
+      const int w = v.camera.width, h = v.camera.height;
+      image.resize(3 * std::size_t(w) * h);
+      RasterizeForward(model, v.camera, ra->options.sh_degree, bg, &state, image.data());
+      cv::Mat bgr(h, w, CV_8UC3);
+      for (int y = 0; y < h; ++y)
+        for (int x = 0; x < w; ++x)
+          for (int c = 0; c < 3; ++c)
+            bgr.at<cv::Vec3b>(y, x)[2 - c] =
+                cv::saturate_cast<uchar>(255.0f * image[c * std::size_t(w) * h + std::size_t(y) * w + x] + 0.5f);
+      WriteImage(staging.path() / (v.name + ".png"), bgr);
+    }
+    staging.Commit();
+    std::cout << "rendered " << data.views.size() << " views into " << (out / "renders").string() << "\n";
+  });
+
+  auto* eval = splat->add_subcommand("eval", "PSNR and SSIM of a model on the held-out views of a dataset");
+  auto ea = std::make_shared<SplatArgs>();
+  AddDataOptions(eval, ea.get());
+  eval->add_option("--model", ea->model, "Model PLY (Inria 3DGS layout)")->required();
+  eval->add_option("--out", ea->out, "Also write the metrics to this JSON file");
+  eval->add_option("--test-every", ea->options.test_every, "Held-out views: every N-th")->capture_default_str();
+  eval->add_option("--sh-degree", ea->options.sh_degree, "SH degree to evaluate")->capture_default_str();
+  eval->add_option("--background", ea->options.background, "Background colour r g b in [0, 1]")->expected(3);
+  eval->add_flag("--all", ea->all_views, "Evaluate every view, not only the held-out ones");
+  eval->callback([ea] {
+    RequireExisting(ea->model, "--model");
+    ea->options.Check();
+    const Gaussians model = ReadGaussiansPly(ea->model);
+    const TrainingData data = Load(*ea, std::filesystem::temp_directory_path() / "mavis_splat_cache");
+    const auto views = HeldOut(data, ea->options.test_every, ea->all_views);
+    MAVIS_CHECK_INPUT(!views.empty(), "splat eval: no views to evaluate in {}", ea->data_path);
+    nlohmann::json m = EvaluateSplat(model, views, ea->options.sh_degree, ea->options.background, {});
+    m["gaussians"] = model.size();
+    m["test_views"] = views.size();
+    if (!ea->out.empty()) WriteFileAtomic(ea->out, m.dump(2) + "\n");
+    std::cout << m.dump(2) << "\n";
+  });
+}
+
+MAVIS_COMMAND(70, Setup);
+
+}  // namespace
+}  // namespace mavis

@@ -1,0 +1,144 @@
+// End-to-end sensor speed on the `paper` site: LiDAR simulation against real time on one core,
+// motion-blurred 640x480 camera frames per second on two cores, and (with --survey) the whole
+// mapping survey. Writes benchmarks/results/capture.json with the machine it ran on.
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "capture/lidar.h"
+#include "capture/renderer.h"
+#include "capture/scripted_capture.h"
+#include "capture/survey.h"
+#include "core/fs.h"
+#include "core/parallel.h"
+#include "datasets/site_generator.h"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
+
+std::string Command(const char* cmd) {
+  std::string out;
+  if (FILE* pipe = popen(cmd, "r")) {
+    char buffer[256];
+    while (std::fgets(buffer, sizeof(buffer), pipe)) out += buffer;
+    pclose(pipe);
+  }
+  while (!out.empty() && (out.back() == '\n' || out.back() == ' ')) out.pop_back();
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace mavis;
+  bool survey = false;
+  bool lidar_only = false, camera_only = false;
+  mavis::CaptureOptions capture;
+  std::string preset = "paper";
+  std::string out = std::string(MAVIS_SOURCE_DIR) + "/benchmarks/results/capture.json";
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--survey") survey = true;
+    else if (a == "--preset" && i + 1 < argc) preset = argv[++i];
+    else if (a == "--out" && i + 1 < argc) out = argv[++i];
+    else if (a == "--msaa" && i + 1 < argc) capture.msaa = std::atoi(argv[++i]);
+    else if (a == "--camera-only") camera_only = true;
+    else if (a == "--lidar-only") lidar_only = true;
+  }
+  // llvmpipe's rasteriser threads: the camera figure is for two cores.
+  setenv("LP_NUM_THREADS", "2", 0);
+  nlohmann::json result = {{"machine", {{"cpu", Command("lscpu | sed -n 's/^Model name: *//p'")},
+                                        {"cores", Command("nproc")},
+                                        {"load_average_at_start", Command("cut -d' ' -f1-3 /proc/loadavg")}}},
+                           {"preset", preset}};
+  SiteOptions site_options;
+  site_options.preset = preset;
+  auto t0 = Clock::now();
+  const Site site = GenerateSite(site_options);
+  result["site_seconds"] = Seconds(t0);
+  result["site_faces"] = site.mesh.faces.size();
+
+  // LiDAR on one thread: a drone crossing the hall at 1.5 m/s, 50 frames (5 s of sensor time).
+  if (!camera_only) {
+    SetNumThreads(1);
+    const Lidar lidar(site);
+    const Eigen::Vector3d mid = 0.5 * (site.bounds_min + site.bounds_max);
+    const Trajectory path({0.0, 10.0}, {Rigid3d(Eigen::Quaterniond::Identity(), mid - Eigen::Vector3d(7.5, 0, 0)),
+                                        Rigid3d(Eigen::Quaterniond::Identity(), mid + Eigen::Vector3d(7.5, 0, 0))});
+    constexpr int kFrames = 50;
+    std::size_t points = 0;
+    t0 = Clock::now();
+    for (int k = 0; k < kFrames; ++k) points += lidar.Scan(path, k * 0.1).size();
+    const double seconds = Seconds(t0);
+    const double rays = kFrames * lidar.options().points_per_second / lidar.options().frame_rate;
+    result["lidar"] = {{"threads", 1},
+                       {"frames", kFrames},
+                       {"rays", rays},
+                       {"returns", points},
+                       {"seconds", seconds},
+                       {"rays_per_second", rays / seconds},
+                       {"times_real_time", (kFrames * 0.1) / seconds}};
+    std::printf("lidar: %.2f M rays/s on 1 thread = %.1fx real time\n", rays / seconds / 1e6, kFrames * 0.1 / seconds);
+  }
+
+  // Camera: 640x480, 8 sub-frames per exposure, llvmpipe on 2 threads.
+  if (!lidar_only) {
+    SetNumThreads(2);
+    Renderer renderer(site, capture.MakeCamera(), capture.MakeRenderOptions());
+    const Eigen::Vector3d mid = 0.5 * (site.bounds_min + site.bounds_max);
+    auto pose_at = [&](double t) {
+      Eigen::Matrix3d r;  // looking along +x, level
+      r << 0, 0, 1, -1, 0, 0, 0, -1, 0;
+      return Rigid3d(Eigen::Quaterniond(r), mid + Eigen::Vector3d(0, 1.5 * t, -1.5)).Inverse();
+    };
+    constexpr int kFrames = 10;
+    renderer.RenderImage({pose_at(0)}, 0);  // warm-up (shader JIT)
+    t0 = Clock::now();
+    for (int k = 0; k < kFrames; ++k) {
+      std::vector<Rigid3d> subframes;
+      for (double ts : SubframeTimes(0.1 * k, capture.exposure, capture.subframes)) subframes.push_back(pose_at(ts));
+      renderer.RenderImage(subframes, k);
+    }
+    const double seconds = Seconds(t0);
+    t0 = Clock::now();
+    for (int k = 0; k < kFrames; ++k) renderer.RenderGroundTruth(pose_at(0.1 * k));
+    const double truth_seconds = Seconds(t0);
+    result["camera"] = {{"width", capture.width},
+                        {"height", capture.height},
+                        {"subframes", capture.subframes},
+                        {"msaa", capture.msaa},
+                        {"render_size", {renderer.RenderCamera().width, renderer.RenderCamera().height}},
+                        {"gl", renderer.Description()},
+                        {"frames", kFrames},
+                        {"seconds", seconds},
+                        {"frames_per_second", kFrames / seconds},
+                        {"ground_truth_per_second", kFrames / truth_seconds}};
+    std::printf("camera: %.2f blurred frames/s (%d sub-frames), ground truth %.1f/s\n", kFrames / seconds,
+                capture.subframes, kFrames / truth_seconds);
+  }
+
+  if (survey) {
+    SetNumThreads(0);
+    t0 = Clock::now();
+    const SurveyResult r = RunSurvey(site, SurveyOptions{});
+    const double seconds = Seconds(t0);
+    result["survey"] = {{"seconds", seconds},
+                        {"seconds_flown", r.seconds_flown},
+                        {"path_length", r.path_length},
+                        {"points_simulated", r.points_simulated},
+                        {"map_points", r.map.size()},
+                        {"final_drift", r.final_drift}};
+    std::printf("survey: %.0f s for %.0f s of flight, %zu map points\n", seconds, r.seconds_flown, r.map.size());
+  }
+  result["load_average_at_end"] = Command("cut -d' ' -f1-3 /proc/loadavg");
+  std::filesystem::create_directories(std::filesystem::path(out).parent_path());
+  WriteFileAtomic(out, result.dump(2) + "\n");
+  std::printf("wrote %s\n", out.c_str());
+  return 0;
+}

@@ -1,0 +1,5 @@
+# perception_benchmark: segment-stage metrics on the paper preset beside PCL's PMF, and speed.
+find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree search filters segmentation)
+add_executable(perception_benchmark ${CMAKE_CURRENT_SOURCE_DIR}/perception_benchmark.cc)
+target_link_libraries(perception_benchmark PRIVATE mavis_flight mavis_datasets ${PCL_LIBRARIES})
+target_include_directories(perception_benchmark SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

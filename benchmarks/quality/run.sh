@@ -1,0 +1,62 @@
+#!/usr/bin/env bash
+# NIQE speed, side by side in one run: niqe_ref.py (NumPy statement of the LIVE code, one
+# thread) and mavis on the nine reference images, plus 640x480 frames/s on 1 and 2 threads.
+# Writes benchmarks/results/quality.json. Usage: benchmarks/quality/run.sh [BUILD_DIR]
+# Needs /usr/bin/python3 with python3-numpy python3-scipy python3-opencv python3-pil.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+BUILD=${1:-build}
+SHARED=../shared/niqe
+OUT=benchmarks/results/quality.json
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+
+# The reference on one thread (BLAS threads off), timed inside Python, best of 2 runs.
+OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 /usr/bin/python3 - "$SHARED" > "$tmp/ref.json" <<'PY'
+import json, sys, time, glob, os
+sys.path.insert(0, sys.argv[1])
+import niqe_ref as R
+mu, cov = R.load_model(os.path.join(sys.argv[1], 'live_pristine_model.yml'))
+files = sorted(glob.glob(os.path.join(sys.argv[1], 'images', '*.png')))
+imgs = [R.load_gray(f) for f in files]
+best = None
+for _ in range(2):
+    t = time.perf_counter()
+    for g in imgs:
+        R.niqe(g, mu, cov)
+    dt = time.perf_counter() - t
+    best = dt if best is None else min(best, dt)
+px = sum(g.size for g in imgs)
+print(json.dumps({'images': len(imgs), 'seconds': best, 'megapixels_per_s': px / best / 1e6}))
+PY
+
+"$BUILD/benchmarks/quality/quality_bench" --benchmark_out="$tmp/bench.json" --benchmark_out_format=json \
+  --benchmark_min_time=1 > /dev/null
+
+/usr/bin/python3 - "$tmp/ref.json" "$tmp/bench.json" "$OUT" <<'PY'
+import json, sys, subprocess
+ref = json.load(open(sys.argv[1]))
+bench = json.load(open(sys.argv[2]))
+runs = {b['name']: b for b in bench['benchmarks']}
+ours = runs['BM_NiqeReferenceImagesOneThread/real_time']
+model = subprocess.run(['sh', '-c', "lscpu | sed -n 's/^Model name: *//p' | head -1"], capture_output=True, text=True).stdout.strip()
+result = {
+    'benchmark': 'quality',
+    'machine': {'cpu': model, 'cores': bench['context']['num_cpus']},
+    'niqe_reference_images_one_thread': {
+        'niqe_ref_py_megapixels_per_s': ref['megapixels_per_s'],
+        'mavis_megapixels_per_s': ours['megapixels_per_s'],
+        'speedup': ours['megapixels_per_s'] / ref['megapixels_per_s'],
+        'target_speedup': 20,
+    },
+    'niqe_640x480_frames_per_s': {
+        'one_thread_single_frame': runs['BM_Niqe640x480OneThread/real_time']['frames_per_s'],
+        'batch_1_thread': runs['BM_Niqe640x480Batch/1/real_time']['frames_per_s'],
+        'batch_2_threads': runs['BM_Niqe640x480Batch/2/real_time']['frames_per_s'],
+        'target_2_threads': 100,
+    },
+    'note': 'in-memory images (decoding excluded); machine shared with other jobs while measured',
+}
+json.dump(result, open(sys.argv[3], 'w'), indent=2)
+print(json.dumps(result, indent=2))
+PY

@@ -1,0 +1,152 @@
+#include "capture/survey.h"
+
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <random>
+#include <unordered_map>
+
+#include <spdlog/spdlog.h>
+
+#include "capture/rig.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/log.h"
+#include "datasets/tum.h"
+
+namespace mavis {
+namespace {
+
+// Voxel accumulator: centroid and label votes (instance kept per label).
+struct Voxel {
+  float x = 0, y = 0, z = 0;
+  std::uint32_t n = 0;
+  std::array<std::uint16_t, 5> votes{};
+  std::array<std::int32_t, 5> instance{-1, -1, -1, -1, -1};
+};
+
+std::uint64_t VoxelKey(const Eigen::Vector3f& p, float inv) {
+  const auto q = [&](float v) { return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(v * inv)) + (1 << 20)) & 0x1FFFFF; };
+  return q(p.x()) | (q(p.y()) << 21) | (q(p.z()) << 42);
+}
+
+std::vector<TimedPose> ToTimedPoses(const Trajectory& trajectory, double dt) {
+  std::vector<TimedPose> out;
+  for (double t = trajectory.start_time(); t <= trajectory.end_time() + 1e-9; t += dt) out.push_back({t, trajectory.Sample(t)});
+  return out;
+}
+
+}  // namespace
+
+void SurveyOptions::Check() const {
+  path.Check();
+  MAVIS_CHECK_INPUT(speed > 0 && speed <= 10, "survey options: speed must be in (0, 10] m/s, got {}", speed);
+  MAVIS_CHECK_INPUT(voxel >= 0.005 && voxel <= 1, "survey options: voxel must be in [0.005, 1] m, got {}", voxel);
+  MAVIS_CHECK_INPUT(drift_position >= 0 && drift_yaw_deg >= 0 && jitter_position >= 0,
+                    "survey options: drift and jitter must be >= 0");
+  MAVIS_CHECK_INPUT(points_per_second > 0 && range_noise >= 0, "survey options: points_per_second > 0 and range_noise >= 0");
+}
+
+SurveyResult RunSurvey(const Site& site, const SurveyOptions& options) {
+  options.Check();
+  LidarOptions lidar_options;
+  lidar_options.points_per_second = options.points_per_second;
+  lidar_options.range_noise = options.range_noise;
+  lidar_options.seed = options.seed;
+  const Lidar lidar(site, lidar_options);
+  const std::vector<Eigen::Vector3d> waypoints = SurveyWaypoints(site, lidar.raycaster(), options.path);
+  WaypointTiming timing;
+  timing.speed = options.speed;
+  SurveyResult result;
+  result.truth = TimeWaypoints(waypoints, timing);
+  for (std::size_t i = 1; i < waypoints.size(); ++i) result.path_length += (waypoints[i] - waypoints[i - 1]).norm();
+  result.seconds_flown = result.truth.end_time() - result.truth.start_time();
+  const Rigid3d body_from_lidar = BodyFromLidar(options.lidar_roll_deg);
+  const Trajectory world_from_lidar = result.truth.Transformed(body_from_lidar);
+  spdlog::info("survey: {} waypoints, {:.0f} m at {:.1f} m/s = {:.0f} s of flight", waypoints.size(), result.path_length,
+               options.speed, result.seconds_flown);
+
+  // Drifting estimate, one drift state per LiDAR frame.
+  const double frame_dt = 1.0 / lidar_options.frame_rate;
+  const int frames = std::max(1, int(std::floor(result.seconds_flown / frame_dt)));
+  std::mt19937_64 rng(options.seed ^ 0x5eedull);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::vector<double> times;
+  std::vector<Rigid3d> estimate;
+  Eigen::Vector3d drift = Eigen::Vector3d::Zero();
+  double yaw = 0.0;
+  for (int k = 0; k <= frames; ++k) {
+    const double t = result.truth.start_time() + k * frame_dt;
+    const Rigid3d truth = result.truth.Sample(t);
+    const Eigen::Vector3d jitter(normal(rng), normal(rng), 0.5 * normal(rng));
+    Rigid3d e;
+    e.rotation = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) * truth.rotation;
+    e.translation = truth.translation + drift + options.jitter_position * jitter;
+    times.push_back(t);
+    estimate.push_back(e);
+    const double s = std::sqrt(frame_dt);
+    drift += options.drift_position * s * Eigen::Vector3d(normal(rng), normal(rng), 0.5 * normal(rng));
+    yaw += options.drift_yaw_deg * M_PI / 180 * s * normal(rng);
+  }
+  result.estimate = Trajectory(times, estimate);
+  const Trajectory estimate_lidar = result.estimate.Transformed(body_from_lidar);
+
+  std::unordered_map<std::uint64_t, Voxel> voxels;
+  voxels.reserve(1 << 20);
+  const float inv = float(1.0 / options.voxel);
+  Progress progress("survey", frames);
+  for (int k = 0; k < frames; ++k) {
+    const double t0 = result.truth.start_time() + k * frame_dt;
+    const LidarFrame frame = lidar.Scan(world_from_lidar, t0);
+    result.points_simulated += frame.size();
+    for (std::size_t i = 0; i < frame.size(); ++i) {
+      // Registered with the estimate at the point's own time (the estimator de-skews).
+      const Rigid3d pose = estimate_lidar.Sample(frame.times[i]);
+      const Eigen::Vector3f p = (pose * frame.points[i].cast<double>()).cast<float>();
+      Voxel& v = voxels[VoxelKey(p, inv)];
+      v.x += p.x(), v.y += p.y(), v.z += p.z();
+      ++v.n;
+      const int label = std::min<int>(frame.labels[i], 4);
+      if (v.votes[label] < 65535) ++v.votes[label];
+      v.instance[label] = frame.instances[i];
+    }
+    progress.Add();
+  }
+  progress.Finish();
+  result.map.points.reserve(voxels.size());
+  result.map.label.reserve(voxels.size());
+  result.map.instance.reserve(voxels.size());
+  std::vector<std::pair<std::uint64_t, const Voxel*>> sorted;  // deterministic output order
+  sorted.reserve(voxels.size());
+  for (const auto& [key, v] : voxels) sorted.emplace_back(key, &v);
+  std::sort(sorted.begin(), sorted.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  for (const auto& [key, v] : sorted) {
+    const int label = int(std::max_element(v->votes.begin(), v->votes.end()) - v->votes.begin());
+    result.map.points.emplace_back(v->x / v->n, v->y / v->n, v->z / v->n);
+    result.map.label.push_back(std::uint8_t(label));
+    result.map.instance.push_back(v->instance[label]);
+  }
+  const double t_end = result.truth.end_time();
+  result.final_drift = (result.estimate.Sample(t_end).translation - result.truth.Sample(t_end).translation).norm();
+  spdlog::info("survey: {} points simulated, map of {} voxels ({} m), final drift {:.3f} m", result.points_simulated,
+               result.map.size(), options.voxel, result.final_drift);
+  return result;
+}
+
+void WriteSurvey(const std::filesystem::path& dir, const SurveyResult& result, const SurveyOptions& options) {
+  std::filesystem::create_directories(dir);
+  WriteCloud(dir / "map.ply", result.map);
+  WriteTum(dir / "trajectory_gt.tum", ToTimedPoses(result.truth, 0.1));
+  WriteTum(dir / "trajectory.tum", ToTimedPoses(result.estimate, 0.1));
+  nlohmann::json info = {{"magic", "mavis-survey"},
+                         {"version", 1},
+                         {"options", options},
+                         {"points_simulated", result.points_simulated},
+                         {"map_points", result.map.size()},
+                         {"seconds_flown", result.seconds_flown},
+                         {"path_length", result.path_length},
+                         {"final_drift", result.final_drift}};
+  WriteFileAtomic(dir / "survey.json", info.dump(2) + "\n");
+}
+
+}  // namespace mavis

@@ -1,0 +1,151 @@
+#include "flight/mission/plan_stage.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "datasets/tum.h"
+#include "flight/planning/astar.h"
+#include "flight/planning/exploration.h"
+
+namespace mavis {
+
+void PlanOptions::Check() const {
+  scan.Check();
+  MAVIS_CHECK_INPUT(resolution > 0, "plan: resolution must be positive, got {}", resolution);
+  MAVIS_CHECK_INPUT(inflation >= 0, "plan: inflation must be >= 0, got {}", inflation);
+  MAVIS_CHECK_INPUT(transit_speed > 0 && scan_speed > 0, "plan: transit_speed and scan_speed must be positive ({}, {})",
+                    transit_speed, scan_speed);
+}
+
+void SafeBand(const std::vector<SiteInstance>& instances, double z_min, double z_max, const ScanPathOptions& options,
+              double* h_min, double* h_max) {
+  double ground = z_min, roof = z_max;
+  bool has_ground = false, has_roof = false;
+  for (const SiteInstance& i : instances) {
+    if (i.label == Label::kGround) ground = has_ground ? std::max(ground, i.bbox_max.z()) : i.bbox_max.z(), has_ground = true;
+    if (i.label == Label::kRoof) roof = has_roof ? std::min(roof, i.bbox_min.z()) : i.bbox_min.z(), has_roof = true;
+  }
+  *h_min = ground + options.ground_margin;
+  *h_max = roof - options.roof_margin;
+  MAVIS_CHECK_INPUT(*h_max >= *h_min, "plan: no safe flight band: ground {:.2f} m + {:.2f} > roof {:.2f} m − {:.2f}",
+                    ground, options.ground_margin, roof, options.roof_margin);
+}
+
+MissionPlan PlanMission(const std::vector<SiteInstance>& instances, const Camera& camera,
+                        const std::map<int, std::vector<Eigen::Vector3d>>& instance_points, const VoxelMap& world,
+                        double z_min, double z_max, const PlanOptions& options) {
+  options.Check();
+  camera.Check("plan: camera");
+  MissionPlan plan;
+  plan.fov = FovFromIntrinsics(camera);
+  SafeBand(instances, z_min, z_max, options.scan, &plan.h_min, &plan.h_max);
+  std::vector<InstancePlan> todo;
+  for (const SiteInstance& instance : instances) {
+    InstancePlan p;
+    p.instance = instance;
+    if (instance.label == Label::kColumn) {
+      p.path = ColumnSpiral(instance, camera, plan.h_min, plan.h_max, options.scan);
+    } else if (instance.label == Label::kWall) {
+      static const std::vector<Eigen::Vector3d> kNone;
+      const auto it = instance_points.find(instance.id);
+      p.path = WallCoverage(instance, it == instance_points.end() ? kNone : it->second, camera, plan.h_min, plan.h_max,
+                            options.scan);
+    } else {
+      continue;
+    }
+    todo.push_back(std::move(p));
+  }
+  if (todo.empty()) return plan;
+  std::vector<Eigen::Vector3d> entries;
+  for (const InstancePlan& p : todo) entries.push_back(p.path.waypoints.front().position);
+  const Eigen::Vector3d start = options.has_start ? options.start : entries.front();
+  AStar astar;
+  Eigen::Vector3d at = start;
+  for (int index : TourOrder(start, entries)) {
+    InstancePlan p = std::move(todo[index]);
+    // Columns: begin the spiral at the bearing we arrive from, so the transit is short.
+    if (p.instance.label == Label::kColumn) {
+      const Eigen::Vector2d from = at.head<2>() - p.instance.centre.head<2>();
+      if (from.norm() > 1e-6)
+        p.path = ColumnSpiral(p.instance, camera, plan.h_min, plan.h_max, options.scan, std::atan2(from.y(), from.x()));
+    }
+    if (world.size() > 0) CheckAndReplan(world, &p.path, &astar);
+    if (p.path.waypoints.empty()) continue;
+    const Eigen::Vector3d entry = p.path.waypoints.front().position;
+    p.transit = {at, entry};
+    if (world.size() > 0 && world.SegmentBlocked(at, entry)) {
+      const AStarResult leg = astar.Search(world, at, entry);
+      p.transit_found = leg.found;
+      if (leg.found) p.transit = ShortcutPath(world, leg.path);
+    }
+    for (std::size_t i = 1; i < p.transit.size(); ++i) p.transit_length += (p.transit[i] - p.transit[i - 1]).norm();
+    plan.transit_length += p.transit_length;
+    plan.scan_length += p.path.Length();
+    at = p.path.waypoints.back().position;
+    plan.instances.push_back(std::move(p));
+  }
+  return plan;
+}
+
+nlohmann::json PlanToJson(const MissionPlan& plan, const Camera& camera, const PlanOptions& options) {
+  nlohmann::json j;
+  j["version"] = 1;
+  j["camera"] = {{"width", camera.width}, {"height", camera.height}, {"fx", camera.fx()}, {"fy", camera.fy()},
+                 {"cx", camera.cx()}, {"cy", camera.cy()}};
+  j["fov_deg"] = {{"theta_x", plan.fov.theta_x * 180 / M_PI}, {"theta_y", plan.fov.theta_y * 180 / M_PI}};
+  j["safe_band"] = {plan.h_min, plan.h_max};
+  j["parameters"] = {{"gsd_mm_per_px", options.scan.gsd_mm_per_px},
+                     {"shooting_distance", options.scan.shooting_distance},
+                     {"overlap_turns", options.scan.overlap_turns},
+                     {"overlap_strips", options.scan.overlap_strips},
+                     {"ground_margin", options.scan.ground_margin},
+                     {"roof_margin", options.scan.roof_margin},
+                     {"resolution", options.resolution},
+                     {"inflation", options.inflation},
+                     {"transit_speed", options.transit_speed},
+                     {"scan_speed", options.scan_speed}};
+  nlohmann::json order = nlohmann::json::array();
+  for (const InstancePlan& p : plan.instances) {
+    nlohmann::json transit = nlohmann::json::array();
+    for (const auto& q : p.transit) transit.push_back({q.x(), q.y(), q.z()});
+    order.push_back({{"id", p.instance.id},
+                     {"class", LabelName(p.instance.label)},
+                     {"path", "paths/" + std::to_string(p.instance.id) + ".tum"},
+                     {"D", p.path.distance},
+                     {"footprint", {p.path.footprint.width, p.path.footprint.height}},
+                     {"turns", p.path.turns},
+                     {"per_turn", p.path.per_turn},
+                     {"waypoints", p.path.waypoints.size()},
+                     {"scan_length", p.path.Length()},
+                     {"transit_length", p.transit_length},
+                     {"transit_found", p.transit_found},
+                     {"transit", transit}});
+  }
+  j["order"] = order;
+  j["scan_length"] = plan.scan_length;
+  j["transit_length"] = plan.transit_length;
+  return j;
+}
+
+void WritePlan(const MissionPlan& plan, const Camera& camera, const PlanOptions& options,
+               const std::filesystem::path& out_dir) {
+  StagingDir staging(out_dir);
+  std::filesystem::create_directories(staging.path() / "paths");
+  for (const InstancePlan& p : plan.instances) {
+    std::vector<TimedPose> poses;
+    double s = 0.0;
+    for (std::size_t i = 0; i < p.path.waypoints.size(); ++i) {
+      const ScanWaypoint& w = p.path.waypoints[i];
+      if (i > 0) s += (w.position - p.path.waypoints[i - 1].position).norm();
+      poses.push_back({s / options.scan_speed, Rigid3d(CameraRotationFromYaw(w.yaw), w.position)});
+    }
+    WriteTum(staging.path() / "paths" / (std::to_string(p.instance.id) + ".tum"), poses);
+  }
+  WriteFileAtomic(staging.path() / "plan.json", PlanToJson(plan, camera, options).dump(2) + "\n");
+  staging.Commit();
+}
+
+}  // namespace mavis

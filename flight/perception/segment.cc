@@ -1,0 +1,864 @@
+#include "flight/perception/segment.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numbers>
+#include <numeric>
+#include <map>
+#include <random>
+#include <set>
+
+#include <Eigen/Dense>
+#include <pcl/common/io.h>
+#include <pcl/console/print.h>
+#include <pcl/features/normal_3d_omp.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/sample_consensus/method_types.h>
+#include <pcl/sample_consensus/model_types.h>
+#include <pcl/search/kdtree.h>
+#include <pcl/segmentation/extract_clusters.h>
+#include <pcl/segmentation/sac_segmentation.h>
+
+#include "core/error.h"
+#include "core/parallel.h"
+
+namespace mavis {
+
+void SegmentOptions::Check() const {
+  csf.Check();
+  auto positive = [](double v, const char* name) {
+    MAVIS_CHECK_INPUT(v > 0.0 && std::isfinite(v), "segment.{} must be > 0, got {}", name, v);
+  };
+  positive(voxel_size, "voxel_size");
+  positive(min_room_height, "min_room_height");
+  positive(plane_distance, "plane_distance");
+  positive(surface_band, "surface_band");
+  MAVIS_CHECK_INPUT(roof_band >= 0.0, "segment.roof_band must be >= 0, got {}", roof_band);
+  positive(wall_min_length, "wall_min_length");
+  positive(wall_min_height, "wall_min_height");
+  positive(wall_gap, "wall_gap");
+  positive(wall_max_thickness, "wall_max_thickness");
+  positive(wall_sample_radius, "wall_sample_radius");
+  positive(cluster_tolerance, "cluster_tolerance");
+  positive(column_max_width, "column_max_width");
+  positive(column_cell, "column_cell");
+  positive(column_slice, "column_slice");
+  auto angle = [](double v, const char* name) {
+    MAVIS_CHECK_INPUT(v > 0.0 && v < 90.0, "segment.{} must be in (0, 90) degrees, got {}", name, v);
+  };
+  angle(surface_max_angle_deg, "surface_max_angle_deg");
+  angle(roof_max_angle_deg, "roof_max_angle_deg");
+  angle(wall_normal_angle_deg, "wall_normal_angle_deg");
+  angle(wall_max_tilt_deg, "wall_max_tilt_deg");
+  angle(column_max_tilt_deg, "column_max_tilt_deg");
+  MAVIS_CHECK_INPUT(normal_neighbours >= 3 && normal_neighbours <= 200,
+                    "segment.normal_neighbours must be in [3, 200], got {}", normal_neighbours);
+  MAVIS_CHECK_INPUT(normal_distance_weight >= 0.0 && normal_distance_weight <= 1.0,
+                    "segment.normal_distance_weight must be in [0, 1], got {}", normal_distance_weight);
+  MAVIS_CHECK_INPUT(ransac_iterations >= 1, "segment.ransac_iterations must be >= 1, got {}", ransac_iterations);
+  MAVIS_CHECK_INPUT(ransac_sample >= 100, "segment.ransac_sample must be >= 100, got {}", ransac_sample);
+  MAVIS_CHECK_INPUT(max_planes >= 0, "segment.max_planes must be >= 0, got {}", max_planes);
+  MAVIS_CHECK_INPUT(cluster_min_points >= 1, "segment.cluster_min_points must be >= 1, got {}", cluster_min_points);
+  MAVIS_CHECK_INPUT(column_min_height_ratio > 0.0 && column_min_height_ratio <= 1.0,
+                    "segment.column_min_height_ratio must be in (0, 1], got {}", column_min_height_ratio);
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+double Cos(double deg) { return std::cos(deg * std::numbers::pi / 180.0); }
+double Sin(double deg) { return std::sin(deg * std::numbers::pi / 180.0); }
+
+enum VoxelState : std::uint8_t { kFree = 0, kWall = 1, kNotWall = 2, kColumn = 3 };
+
+// The map at working resolution: one centroid per occupied voxel of the points that are
+// neither ground nor roof, each point knowing its voxel.
+struct Voxels {
+  std::vector<Eigen::Vector3f> centre;
+  std::vector<Eigen::Vector3f> normal;  // NaN where too few neighbours
+  std::vector<std::int32_t> of_point;   // -1 for points in no voxel
+  std::vector<std::int64_t> count;
+};
+
+Voxels Voxelize(const std::vector<Eigen::Vector3f>& points, const std::vector<std::uint8_t>& use, double size) {
+  Voxels v;
+  v.of_point.assign(points.size(), -1);
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::infinity());
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (use[i]) lo = lo.cwiseMin(points[i]);
+  }
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> keys;
+  keys.reserve(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (!use[i]) continue;
+    const Eigen::Vector3f c = ((points[i] - lo) / static_cast<float>(size)).array().floor();
+    const auto k = [](float x) { return static_cast<std::uint64_t>(std::clamp(x, 0.0f, 2097151.0f)); };
+    keys.emplace_back(k(c.x()) | k(c.y()) << 21 | k(c.z()) << 42, static_cast<std::uint32_t>(i));
+  }
+  std::sort(keys.begin(), keys.end());
+  for (std::size_t a = 0; a < keys.size();) {
+    std::size_t b = a;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    const auto id = static_cast<std::int32_t>(v.centre.size());
+    for (; b < keys.size() && keys[b].first == keys[a].first; ++b) {
+      sum += points[keys[b].second].cast<double>();
+      v.of_point[keys[b].second] = id;
+    }
+    v.centre.push_back((sum / static_cast<double>(b - a)).cast<float>());
+    v.count.push_back(static_cast<std::int64_t>(b - a));
+    a = b;
+  }
+  return v;
+}
+
+pcl::PointCloud<pcl::PointXYZ>::Ptr ToPcl(const std::vector<Eigen::Vector3f>& points,
+                                          const std::vector<int>* subset = nullptr) {
+  auto cloud = std::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  const std::size_t n = subset ? subset->size() : points.size();
+  cloud->resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& p = points[subset ? (*subset)[i] : i];
+    (*cloud)[i] = pcl::PointXYZ(p.x(), p.y(), p.z());
+  }
+  return cloud;
+}
+
+std::vector<Eigen::Vector3f> EstimateNormals(const std::vector<Eigen::Vector3f>& centres, int k) {
+  std::vector<Eigen::Vector3f> out(centres.size(), Eigen::Vector3f::Constant(std::nanf("")));
+  if (centres.size() < 3) return out;
+  auto cloud = ToPcl(centres);
+  pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(NumThreads());
+  ne.setInputCloud(cloud);
+  ne.setSearchMethod(std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>());
+  ne.setKSearch(std::min<int>(k, static_cast<int>(centres.size())));
+  pcl::PointCloud<pcl::Normal> normals;
+  ne.compute(normals);
+  for (std::size_t i = 0; i < centres.size(); ++i) out[i] = normals[i].getNormalVector3fMap();
+  return out;
+}
+
+// Least-squares plane through points (unit normal n, offset d: n.p + d = 0).
+Eigen::Vector4d FitPlane(const std::vector<Eigen::Vector3f>& points, const std::vector<int>& idx) {
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (int i : idx) mean += points[i].cast<double>();
+  mean /= static_cast<double>(idx.size());
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (int i : idx) {
+    const Eigen::Vector3d d = points[i].cast<double>() - mean;
+    cov += d * d.transpose();
+  }
+  const Eigen::Vector3d n = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(cov).eigenvectors().col(0);
+  return {n.x(), n.y(), n.z(), -n.dot(mean)};
+}
+
+// RANSAC plane (PCL) on up to `sample` of the given points; empty when it finds none.
+std::vector<int> RansacPlane(const std::vector<Eigen::Vector3f>& points, std::vector<int> idx, double distance,
+                             int sample, int iterations, std::mt19937& rng, Eigen::Vector4d* plane) {
+  if (idx.size() < 3) return {};
+  if (idx.size() > static_cast<std::size_t>(sample)) {
+    std::shuffle(idx.begin(), idx.end(), rng);
+    idx.resize(sample);
+  }
+  auto cloud = ToPcl(points, &idx);
+  pcl::SACSegmentation<pcl::PointXYZ> seg;
+  seg.setModelType(pcl::SACMODEL_PLANE);
+  seg.setMethodType(pcl::SAC_RANSAC);
+  seg.setDistanceThreshold(distance);
+  seg.setMaxIterations(iterations);
+  seg.setOptimizeCoefficients(true);
+  seg.setInputCloud(cloud);
+  pcl::PointIndices inliers;
+  pcl::ModelCoefficients coefficients;
+  seg.segment(inliers, coefficients);
+  if (inliers.indices.size() < 3 || coefficients.values.size() != 4) return {};
+  *plane = Eigen::Vector4d(coefficients.values[0], coefficients.values[1], coefficients.values[2],
+                           coefficients.values[3]);
+  *plane /= plane->head<3>().norm();
+  std::vector<int> out;
+  for (int i : inliers.indices) out.push_back(idx[i]);
+  return out;
+}
+
+// Union-find over cell indices.
+struct Dsu {
+  std::vector<int> parent;
+  explicit Dsu(int n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
+  int Find(int x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  }
+  void Join(int a, int b) { parent[Find(a)] = Find(b); }
+};
+
+// Groups 2-D points into components of cells of `cell` side, cells within `reach` cells joined.
+std::vector<int> GridComponents(const std::vector<Eigen::Vector2d>& xy, double cell, int reach, int* count) {
+  *count = 0;
+  if (xy.empty()) return {};
+  Eigen::Vector2d lo = xy[0], hi = xy[0];
+  for (const auto& p : xy) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+  const int w = static_cast<int>((hi.x() - lo.x()) / cell) + 1, h = static_cast<int>((hi.y() - lo.y()) / cell) + 1;
+  std::vector<int> cell_of(xy.size());
+  std::vector<int> occupied(static_cast<std::size_t>(w) * h, -1);
+  for (std::size_t i = 0; i < xy.size(); ++i) {
+    const int cx = std::min(w - 1, static_cast<int>((xy[i].x() - lo.x()) / cell));
+    const int cy = std::min(h - 1, static_cast<int>((xy[i].y() - lo.y()) / cell));
+    cell_of[i] = cy * w + cx;
+    occupied[cell_of[i]] = 1;
+  }
+  Dsu dsu(w * h);
+  for (int cy = 0; cy < h; ++cy) {
+    for (int cx = 0; cx < w; ++cx) {
+      if (occupied[cy * w + cx] < 0) continue;
+      for (int dy = 0; dy <= reach; ++dy) {
+        for (int dx = -reach; dx <= reach; ++dx) {
+          if (dy == 0 && dx <= 0) continue;
+          const int nx = cx + dx, ny = cy + dy;
+          if (nx < 0 || nx >= w || ny >= h || occupied[ny * w + nx] < 0) continue;
+          dsu.Join(cy * w + cx, ny * w + nx);
+        }
+      }
+    }
+  }
+  std::vector<int> label(static_cast<std::size_t>(w) * h, -1), out(xy.size());
+  for (std::size_t i = 0; i < xy.size(); ++i) {
+    const int root = dsu.Find(cell_of[i]);
+    if (label[root] < 0) label[root] = (*count)++;
+    out[i] = label[root];
+  }
+  return out;
+}
+
+struct Wall {
+  Eigen::Vector4d plane;        // unit normal, offset
+  std::vector<int> voxels;
+  double s_min, s_max, z_min, z_max;  // extent along the wall (s) and in height
+  double d_min, d_max;                // signed distances to the plane (both faces of a wall)
+};
+
+Eigen::Vector3d AlongWall(const Eigen::Vector3d& n) {
+  const Eigen::Vector3d u = Eigen::Vector3d::UnitZ().cross(n);
+  return u.norm() > 1e-9 ? u.normalized() : Eigen::Vector3d::UnitX();
+}
+
+void UpdateExtent(const std::vector<Eigen::Vector3f>& centre, Wall* wall) {
+  const Eigen::Vector3d u = AlongWall(wall->plane.head<3>());
+  wall->s_min = wall->z_min = wall->d_min = std::numeric_limits<double>::infinity();
+  wall->s_max = wall->z_max = wall->d_max = -std::numeric_limits<double>::infinity();
+  for (int v : wall->voxels) {
+    const double s = u.dot(centre[v].cast<double>());
+    const double d = wall->plane.head<3>().dot(centre[v].cast<double>()) + wall->plane(3);
+    wall->d_min = std::min(wall->d_min, d), wall->d_max = std::max(wall->d_max, d);
+    wall->s_min = std::min(wall->s_min, s), wall->s_max = std::max(wall->s_max, s);
+    wall->z_min = std::min(wall->z_min, double(centre[v].z()));
+    wall->z_max = std::max(wall->z_max, double(centre[v].z()));
+  }
+}
+
+class Segmenter {
+ public:
+  Segmenter(const SegmentOptions& options, const std::vector<Eigen::Vector3f>& points)
+      : o_(options), points_(points), rng_(1) {}
+
+  Segmentation Run();
+
+ private:
+  void GroundAndRoof();
+  void FindWalls();
+  void MergeWalls();
+  void AbsorbIntoWalls();
+  void FindColumns(bool split);
+  bool ColumnFromVoxels(const std::vector<int>& voxels);
+  std::vector<std::vector<int>> Clusters(const std::vector<int>& voxels) const;
+  std::vector<std::vector<int>> SplitByVerticalOccupancy(const std::vector<int>& voxels) const;
+  double FloorZ(double x, double y) const { return ground_found_ ? ground_.SurfaceZAt(x, y) : z_lo_; }
+  double RoofZ(double x, double y) const { return roof_found_ ? roof_.SurfaceZAt(x, y) : z_hi_; }
+  void Finish();
+
+  const SegmentOptions& o_;
+  const std::vector<Eigen::Vector3f>& points_;
+  std::mt19937 rng_;
+  Segmentation out_;
+  std::vector<std::uint8_t> finite_;
+  CsfResult ground_, roof_;
+  bool ground_found_ = false, roof_found_ = false;
+  double z_lo_ = 0.0, z_hi_ = 0.0;
+  Eigen::Vector3d centroid_ = Eigen::Vector3d::Zero();
+  Voxels vox_;
+  std::vector<std::uint8_t> state_;
+  std::vector<std::uint8_t> in_roof_band_;  // per voxel: within roof_band below the roof
+  std::vector<Wall> walls_;
+  struct Column {
+    std::vector<int> voxels;
+    ColumnSection section;
+    SiteInstance instance;
+    Eigen::Vector3d axis;
+  };
+  std::vector<Column> columns_;
+};
+
+void Segmenter::GroundAndRoof() {
+  const std::size_t n = points_.size();
+  auto t = Clock::now();
+  Voxels full = Voxelize(points_, finite_, o_.voxel_size);
+  full.normal = EstimateNormals(full.centre, o_.normal_neighbours);
+  out_.timings["normals"] = Since(t);
+  t = Clock::now();
+  ground_ = RunCsf(o_.csf, points_, true);
+  roof_ = RunCsf(o_.csf, points_, false);
+  out_.timings["csf"] = Since(t);
+
+  // CSF keeps everything within class_threshold of the cloth, which includes the bottom of
+  // walls, columns and clutter tops (pallets): surfaces are the points close to the cloth
+  // on voxels whose normal is along the ground normal.
+  const double cos_surface = Cos(o_.surface_max_angle_deg);
+  const std::size_t nv = full.centre.size();
+  auto flat = [&](int v, const Eigen::Vector3d& up) {
+    return full.normal[v].allFinite() && std::abs(full.normal[v].cast<double>().dot(up)) >= cos_surface;
+  };
+  auto majority = [&](const std::vector<std::uint8_t>& point_flag, const Eigen::Vector3d& up) {
+    std::vector<std::int64_t> votes(nv, 0);
+    for (std::size_t i = 0; i < n; ++i) votes[full.of_point[i] >= 0 ? full.of_point[i] : 0] += point_flag[i];
+    std::vector<int> out;
+    for (std::size_t v = 0; v < nv; ++v) {
+      if (2 * votes[v] > full.count[v] && flat(static_cast<int>(v), up)) out.push_back(static_cast<int>(v));
+    }
+    return out;
+  };
+  std::vector<std::uint8_t> near(n, 0);
+  for (std::size_t i = 0; i < n; ++i) near[i] = finite_[i] && ground_.surface[i] && ground_.distance[i] < o_.surface_band;
+  Eigen::Vector4d plane;
+  if (!RansacPlane(full.centre, majority(near, Eigen::Vector3d::UnitZ()), 2 * o_.plane_distance, o_.ransac_sample,
+                   o_.ransac_iterations, rng_, &plane).empty()) {
+    out_.ground_normal = plane.head<3>();
+    if (out_.ground_normal.z() < 0) out_.ground_normal = -out_.ground_normal;
+    ground_found_ = true;
+  }
+  const Eigen::Vector3d up = out_.ground_normal;
+  out_.ground_found = ground_found_;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (ground_found_ && near[i] && flat(full.of_point[i], up)) out_.label[i] = static_cast<std::uint8_t>(Label::kGround);
+  }
+
+  // Roof: CSF on the flipped cloud, flat and well above the floor; its RANSAC plane normal
+  // (pointing into the room) must be opposite the ground normal.
+  for (std::size_t i = 0; i < n; ++i) {
+    near[i] = finite_[i] && out_.label[i] == 0 && roof_.surface[i] && roof_.distance[i] < o_.surface_band &&
+              points_[i].z() - FloorZ(points_[i].x(), points_[i].y()) >= o_.min_room_height &&
+              flat(full.of_point[i], up);
+  }
+  if (!RansacPlane(full.centre, majority(near, up), 2 * o_.plane_distance, o_.ransac_sample, o_.ransac_iterations,
+                   rng_, &plane).empty()) {
+    Eigen::Vector3d nr = plane.head<3>();
+    if (nr.dot(centroid_) + plane(3) < 0) nr = -nr;  // into the room: towards the map's centroid
+    out_.roof_normal = nr;
+    roof_found_ = nr.dot(up) <= -Cos(o_.roof_max_angle_deg);
+  }
+  out_.roof_found = roof_found_;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (roof_found_ && near[i]) out_.label[i] = static_cast<std::uint8_t>(Label::kRoof);
+  }
+
+  // The rest goes on at working resolution: centroids of its points in the same voxels,
+  // with the normals of the full map.
+  std::vector<std::int32_t> rest_id(nv, -1);
+  std::vector<Eigen::Vector3d> sum;
+  vox_.of_point.assign(n, -1);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!finite_[i] || out_.label[i] != 0) continue;
+    std::int32_t& r = rest_id[full.of_point[i]];
+    if (r < 0) {
+      r = static_cast<std::int32_t>(sum.size());
+      sum.emplace_back(Eigen::Vector3d::Zero());
+      vox_.count.push_back(0);
+      vox_.normal.push_back(full.normal[full.of_point[i]]);
+    }
+    sum[r] += points_[i].cast<double>();
+    ++vox_.count[r];
+    vox_.of_point[i] = r;
+  }
+  vox_.centre.resize(sum.size());
+  for (std::size_t r = 0; r < sum.size(); ++r) vox_.centre[r] = (sum[r] / static_cast<double>(vox_.count[r])).cast<float>();
+  state_.assign(vox_.centre.size(), kFree);
+  in_roof_band_.assign(vox_.centre.size(), 0);
+  if (roof_found_) {
+    for (std::size_t r = 0; r < sum.size(); ++r) {
+      const Eigen::Vector3f& c = vox_.centre[r];
+      in_roof_band_[r] = RoofZ(c.x(), c.y()) - c.z() < o_.roof_band;
+    }
+  }
+}
+
+std::vector<std::vector<int>> Segmenter::Clusters(const std::vector<int>& voxels) const {
+  std::vector<std::vector<int>> out;
+  if (voxels.size() < static_cast<std::size_t>(o_.cluster_min_points)) return out;
+  auto cloud = ToPcl(vox_.centre, &voxels);
+  auto tree = std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>();
+  tree->setInputCloud(cloud);
+  pcl::EuclideanClusterExtraction<pcl::PointXYZ> ec;
+  ec.setClusterTolerance(o_.cluster_tolerance);
+  ec.setMinClusterSize(o_.cluster_min_points);
+  ec.setMaxClusterSize(std::numeric_limits<int>::max());
+  ec.setSearchMethod(tree);
+  ec.setInputCloud(cloud);
+  std::vector<pcl::PointIndices> clusters;
+  ec.extract(clusters);
+  for (const auto& c : clusters) {
+    std::vector<int> ids;
+    for (int i : c.indices) ids.push_back(voxels[i]);
+    out.push_back(std::move(ids));
+  }
+  return out;
+}
+
+bool Segmenter::ColumnFromVoxels(const std::vector<int>& voxels) {
+  if (voxels.size() < static_cast<std::size_t>(o_.cluster_min_points)) return false;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  double z_min = std::numeric_limits<double>::infinity(), z_max = -z_min;
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(z_min), hi = -lo;
+  for (int v : voxels) {
+    const Eigen::Vector3d p = vox_.centre[v].cast<double>();
+    mean += p, lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+  }
+  mean /= static_cast<double>(voxels.size());
+  z_min = lo.z(), z_max = hi.z();
+  // Cheap rejections first: a footprint much larger than a column.
+  const double diagonal_limit = std::sqrt(2.0) * o_.column_max_width + 2 * o_.voxel_size;
+  if ((hi - lo).head<2>().norm() > diagonal_limit) return false;
+  const double floor_z = FloorZ(mean.x(), mean.y()), roof_z = RoofZ(mean.x(), mean.y());
+  const double span = roof_z - floor_z;
+  if (span < o_.min_room_height || z_max - z_min < o_.column_min_height_ratio * span) return false;
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (int v : voxels) {
+    const Eigen::Vector3d d = vox_.centre[v].cast<double>() - mean;
+    cov += d * d.transpose();
+  }
+  Eigen::Vector3d axis = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(cov).eigenvectors().col(2);
+  if (axis.z() < 0) axis = -axis;
+  if (axis.z() < Cos(o_.column_max_tilt_deg)) return false;
+  std::vector<Eigen::Vector2d> xy;
+  xy.reserve(voxels.size());
+  for (int v : voxels) xy.push_back(vox_.centre[v].head<2>().cast<double>());
+  const ColumnSection s = FitColumnSection(xy);
+  const double big = std::max(s.width, s.depth), small = std::min(s.width, s.depth);
+  if (big > o_.column_max_width || small < o_.voxel_size || big > 4.0 * small) return false;
+
+  Column c;
+  c.voxels = voxels;
+  c.section = s;
+  c.axis = axis;
+  SiteInstance& in = c.instance;
+  in.label = Label::kColumn;
+  in.round = s.round;
+  in.centre = Eigen::Vector3d(s.centre.x(), s.centre.y(), FloorZ(s.centre.x(), s.centre.y()));
+  in.normal = axis;
+  in.yaw = s.yaw;
+  // The band under the roof was left out of clustering: a column reaching it reaches the roof.
+  const double top = roof_found_ && roof_z - z_max < o_.roof_band + o_.voxel_size ? roof_z : z_max;
+  in.size = Eigen::Vector3d(s.width, s.depth, top - in.centre.z());
+  columns_.push_back(std::move(c));
+  for (int v : voxels) state_[v] = kColumn;
+  return true;
+}
+
+std::vector<std::vector<int>> Segmenter::SplitByVerticalOccupancy(const std::vector<int>& voxels) const {
+  // Cells of the floor grid that are occupied over most of the floor-to-roof height are
+  // vertical structure; clutter and low objects touching a column are not.
+  std::vector<Eigen::Vector2d> xy;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (int v : voxels) {
+    xy.push_back(vox_.centre[v].head<2>().cast<double>());
+    mean += vox_.centre[v].cast<double>();
+  }
+  mean /= static_cast<double>(voxels.size());
+  Eigen::Vector2d lo = xy[0], hi = xy[0];
+  for (const auto& p : xy) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+  const double cell = std::max(o_.column_cell, o_.voxel_size);  // no gaps between voxel centroids
+  const int w = static_cast<int>((hi.x() - lo.x()) / cell) + 1, h = static_cast<int>((hi.y() - lo.y()) / cell) + 1;
+  if (static_cast<double>(w) * h > 4e7) return {};
+  const double floor_z = FloorZ(mean.x(), mean.y()), span = RoofZ(mean.x(), mean.y()) - floor_z;
+  if (span < o_.min_room_height) return {};
+  const double slice = std::max(o_.column_slice, span / 64.0);
+  const int slices = std::max(1, static_cast<int>(span / slice));
+  std::vector<std::uint64_t> bits(static_cast<std::size_t>(w) * h, 0);
+  std::vector<int> cell_of(voxels.size());
+  for (std::size_t i = 0; i < voxels.size(); ++i) {
+    const int cx = std::min(w - 1, static_cast<int>((xy[i].x() - lo.x()) / cell));
+    const int cy = std::min(h - 1, static_cast<int>((xy[i].y() - lo.y()) / cell));
+    cell_of[i] = cy * w + cx;
+    const int k = static_cast<int>((vox_.centre[voxels[i]].z() - floor_z) / slice);
+    if (k >= 0 && k < 64) bits[cell_of[i]] |= std::uint64_t{1} << k;
+  }
+  const int need = static_cast<int>(std::ceil(o_.column_min_height_ratio * slices));
+  std::vector<Eigen::Vector2d> tall;
+  std::vector<int> tall_cell;
+  for (int c = 0; c < w * h; ++c) {
+    if (std::popcount(bits[c]) >= need) {
+      tall.emplace_back(c % w, c / w);
+      tall_cell.push_back(c);
+    }
+  }
+  int count = 0;
+  const std::vector<int> component = GridComponents(tall, 1.0, 2, &count);
+  // Each tall component takes the cluster's voxels in its cells and their 8 neighbours.
+  std::vector<int> owner(static_cast<std::size_t>(w) * h, -1);
+  for (std::size_t t = 0; t < tall.size(); ++t) {
+    const int cx = tall_cell[t] % w, cy = tall_cell[t] / w;
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int nx = cx + dx, ny = cy + dy;
+        if (nx >= 0 && nx < w && ny >= 0 && ny < h && owner[ny * w + nx] < 0) owner[ny * w + nx] = component[t];
+      }
+    }
+  }
+  std::vector<std::vector<int>> out(count);
+  for (std::size_t i = 0; i < voxels.size(); ++i) {
+    if (owner[cell_of[i]] >= 0) out[owner[cell_of[i]]].push_back(voxels[i]);
+  }
+  return out;
+}
+
+void Segmenter::FindColumns(bool split) {
+  // Without the band under the roof, so beams do not tie columns together.
+  std::vector<int> free;
+  for (std::size_t v = 0; v < state_.size(); ++v) {
+    if ((state_[v] == kFree || state_[v] == kNotWall) && !in_roof_band_[v]) free.push_back(static_cast<int>(v));
+  }
+  const std::size_t before = columns_.size();
+  for (const auto& cluster : Clusters(free)) {
+    if (ColumnFromVoxels(cluster) || !split) continue;
+    for (const auto& part : SplitByVerticalOccupancy(cluster)) ColumnFromVoxels(part);
+  }
+  // Each new column takes the band voxels on its outline (not beams crossing over it).
+  for (std::size_t k = before; k < columns_.size(); ++k) {
+    Column& c = columns_[k];
+    const ColumnSection& s = c.section;
+    const Eigen::Vector2d u(std::cos(s.yaw), std::sin(s.yaw)), w(-std::sin(s.yaw), std::cos(s.yaw));
+    const double near = o_.voxel_size;
+    for (std::size_t v = 0; v < state_.size(); ++v) {
+      if (!in_roof_band_[v] || state_[v] == kColumn || state_[v] == kWall) continue;
+      const Eigen::Vector2d d = vox_.centre[v].head<2>().cast<double>() - s.centre;
+      double off;
+      if (s.round) {
+        off = std::abs(d.norm() - 0.5 * s.width);
+      } else {
+        const Eigen::Vector2d q(std::abs(d.dot(u)) - 0.5 * s.width, std::abs(d.dot(w)) - 0.5 * s.depth);
+        off = q.maxCoeff() > 0 ? q.cwiseMax(0.0).norm() : -q.maxCoeff();
+      }
+      if (off < near) {
+        c.voxels.push_back(static_cast<int>(v));
+        state_[v] = kColumn;
+      }
+    }
+  }
+}
+
+void Segmenter::FindWalls() {
+  const double sin_horizontal = Sin(90.0 - o_.surface_max_angle_deg);
+  const double cos_agree = Cos(o_.wall_normal_angle_deg);
+  const double min_inliers = 0.5 * o_.wall_min_length * o_.wall_min_height / (o_.voxel_size * o_.voxel_size);
+  int round = 0;
+  for (; round < o_.max_planes; ++round) {
+    std::vector<int> pool;
+    for (std::size_t v = 0; v < state_.size(); ++v) {
+      const Eigen::Vector3f& n = vox_.normal[v];
+      if (state_[v] == kFree && n.allFinite() && std::abs(n.z()) < sin_horizontal) pool.push_back(static_cast<int>(v));
+    }
+    if (static_cast<double>(pool.size()) < min_inliers) break;
+    std::vector<int> sample = pool;
+    if (sample.size() > static_cast<std::size_t>(o_.ransac_sample)) {
+      std::shuffle(sample.begin(), sample.end(), rng_);
+      sample.resize(o_.ransac_sample);
+    }
+    auto cloud = ToPcl(vox_.centre, &sample);
+    auto normals = std::make_shared<pcl::PointCloud<pcl::Normal>>();
+    normals->resize(sample.size());
+    for (std::size_t i = 0; i < sample.size(); ++i) {
+      const Eigen::Vector3f& n = vox_.normal[sample[i]];
+      (*normals)[i] = pcl::Normal(n.x(), n.y(), n.z());
+    }
+    auto tree = std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>();
+    tree->setInputCloud(cloud);
+    pcl::SACSegmentationFromNormals<pcl::PointXYZ, pcl::Normal> seg;
+    seg.setModelType(pcl::SACMODEL_NORMAL_PLANE);
+    seg.setMethodType(pcl::SAC_RANSAC);
+    seg.setNormalDistanceWeight(o_.normal_distance_weight);
+    seg.setDistanceThreshold(o_.plane_distance);
+    seg.setMaxIterations(o_.ransac_iterations);
+    seg.setSamplesMaxDist(o_.wall_sample_radius, tree);
+    seg.setOptimizeCoefficients(true);
+    seg.setInputCloud(cloud);
+    seg.setInputNormals(normals);
+    pcl::PointIndices sac_inliers;
+    pcl::ModelCoefficients coefficients;
+    seg.segment(sac_inliers, coefficients);
+    if (sac_inliers.indices.size() < 3 || coefficients.values.size() != 4) break;
+    Eigen::Vector4d plane(coefficients.values[0], coefficients.values[1], coefficients.values[2],
+                          coefficients.values[3]);
+    plane /= plane.head<3>().norm();
+
+    // Inliers in the whole pool by distance and normal agreement, refitted twice.
+    std::vector<int> inliers;
+    for (int pass = 0; pass < 3; ++pass) {
+      inliers.clear();
+      const Eigen::Vector3f n = plane.head<3>().cast<float>();
+      for (int v : pool) {
+        if (std::abs(n.dot(vox_.centre[v]) + static_cast<float>(plane(3))) < o_.plane_distance &&
+            std::abs(n.dot(vox_.normal[v])) >= cos_agree) {
+          inliers.push_back(v);
+        }
+      }
+      if (inliers.size() < 3 || pass == 2) break;
+      plane = FitPlane(vox_.centre, inliers);
+    }
+    // RANSAC returns (about) the largest plane left: when that is smaller than a wall, stop.
+    if (static_cast<double>(inliers.size()) < min_inliers) break;
+    if (std::abs(plane(2)) > Sin(o_.wall_max_tilt_deg)) {
+      for (int v : inliers) state_[v] = kNotWall;
+      continue;
+    }
+    // Connected pieces of the plane become wall instances when long and tall enough.
+    const Eigen::Vector3d u = AlongWall(plane.head<3>());
+    std::vector<Eigen::Vector2d> st;
+    for (int v : inliers) st.emplace_back(u.dot(vox_.centre[v].cast<double>()), vox_.centre[v].z());
+    int count = 0;
+    const double cell = 2 * o_.voxel_size;
+    const std::vector<int> component =
+        GridComponents(st, cell, std::max(1, static_cast<int>(std::ceil(o_.wall_gap / cell))), &count);
+    std::vector<Wall> pieces(count);
+    for (std::size_t i = 0; i < inliers.size(); ++i) pieces[component[i]].voxels.push_back(inliers[i]);
+    // Per piece and height row of the grid: occupied length along the wall.
+    std::vector<std::map<int, std::set<int>>> rows(count);
+    for (std::size_t i = 0; i < inliers.size(); ++i) {
+      rows[component[i]][static_cast<int>(std::floor(st[i].y() / cell))].insert(static_cast<int>(std::floor(st[i].x() / cell)));
+    }
+    for (int k = 0; k < count; ++k) {
+      Wall& piece = pieces[k];
+      piece.plane = plane;
+      UpdateExtent(vox_.centre, &piece);
+      // A wall is long over most of its height (a column face beside a crate is not).
+      int long_rows = 0;
+      for (const auto& [row, cells] : rows[k]) long_rows += cells.size() * cell >= o_.wall_min_length;
+      const bool wall = piece.s_max - piece.s_min >= o_.wall_min_length && long_rows * cell >= o_.wall_min_height;
+      for (int v : piece.voxels) state_[v] = wall ? kWall : kNotWall;
+      if (wall) walls_.push_back(std::move(piece));
+    }
+  }
+  out_.timings["wall_planes_tried"] = round;
+}
+
+void Segmenter::MergeWalls() {
+  // The two faces of one wall (and pieces of one face) become one instance.
+  const int n = static_cast<int>(walls_.size());
+  Dsu dsu(n);
+  for (int i = 0; i < n; ++i) {
+    for (int j = i + 1; j < n; ++j) {
+      const Wall &a = walls_[i], &b = walls_[j];
+      const Eigen::Vector3d na = a.plane.head<3>(), nb = b.plane.head<3>();
+      if (std::abs(na.dot(nb)) < Cos(5.0)) continue;
+      Eigen::Vector3d cb = Eigen::Vector3d::Zero();
+      for (int v : b.voxels) cb += vox_.centre[v].cast<double>();
+      cb /= static_cast<double>(b.voxels.size());
+      if (std::abs(na.dot(cb) + a.plane(3)) > o_.wall_max_thickness) continue;
+      const Eigen::Vector3d u = AlongWall(na);
+      double bs_min = std::numeric_limits<double>::infinity(), bs_max = -bs_min;
+      for (int v : b.voxels) {
+        const double s = u.dot(vox_.centre[v].cast<double>());
+        bs_min = std::min(bs_min, s), bs_max = std::max(bs_max, s);
+      }
+      const double overlap = std::min(a.s_max, bs_max) - std::max(a.s_min, bs_min);
+      const double z_overlap = std::min(a.z_max, b.z_max) - std::max(a.z_min, b.z_min);
+      if (overlap > 0.5 * std::min(a.s_max - a.s_min, bs_max - bs_min) && z_overlap > 0) dsu.Join(i, j);
+    }
+  }
+  std::vector<Wall> merged;
+  std::vector<int> slot(n, -1);
+  for (int i = 0; i < n; ++i) {
+    const int r = dsu.Find(i);
+    if (slot[r] < 0) {
+      slot[r] = static_cast<int>(merged.size());
+      merged.push_back(walls_[r]);
+      merged.back().voxels.clear();
+    }
+    Wall& m = merged[slot[r]];
+    m.voxels.insert(m.voxels.end(), walls_[i].voxels.begin(), walls_[i].voxels.end());
+  }
+  for (Wall& w : merged) UpdateExtent(vox_.centre, &w);
+  walls_ = std::move(merged);
+}
+
+void Segmenter::AbsorbIntoWalls() {
+  // Voxels near a wall face with a mixed normal (corners, edges) join that wall.
+  const double reach = 1.5 * o_.plane_distance;
+  for (std::size_t v = 0; v < state_.size(); ++v) {
+    if (state_[v] == kWall || state_[v] == kColumn) continue;
+    const Eigen::Vector3d p = vox_.centre[v].cast<double>();
+    const Eigen::Vector3f& nv = vox_.normal[v];
+    for (Wall& w : walls_) {
+      // Not faces square to the wall (a pilaster's sides, a crossing wall): they stay free.
+      if (nv.allFinite() && std::abs(nv.z()) < 0.5 && std::abs(nv.cast<double>().dot(w.plane.head<3>())) < 0.5) continue;
+      const double d = w.plane.head<3>().dot(p) + w.plane(3);
+      if (d < w.d_min - reach || d > w.d_max + reach) continue;
+      const double s = AlongWall(w.plane.head<3>()).dot(p);
+      if (s < w.s_min - o_.voxel_size || s > w.s_max + o_.voxel_size || p.z() < w.z_min - o_.voxel_size ||
+          p.z() > w.z_max + o_.voxel_size) {
+        continue;
+      }
+      w.voxels.push_back(static_cast<int>(v));
+      state_[v] = kWall;
+      break;
+    }
+  }
+}
+
+void Segmenter::Finish() {
+  const std::size_t n = points_.size();
+  // Instances in the order columns, walls, ground, roof; empty ones are dropped at the end.
+  std::vector<SiteInstance> list;
+  std::vector<Eigen::Vector3d> axes;
+  std::vector<std::int32_t> voxel_instance(vox_.centre.size(), -1);
+  for (const Column& c : columns_) {
+    for (int v : c.voxels) voxel_instance[v] = static_cast<std::int32_t>(list.size());
+    list.push_back(c.instance);
+    axes.push_back(c.axis);
+  }
+  const int first_wall = static_cast<int>(list.size());
+  for (const Wall& w : walls_) {
+    for (int v : w.voxels) voxel_instance[v] = static_cast<std::int32_t>(list.size());
+    SiteInstance in;
+    in.label = Label::kWall;
+    const Eigen::Vector3d face = w.plane.head<3>();
+    const Eigen::Vector3d u = AlongWall(face);
+    // Middle of the wall's rectangle, halfway between its faces.
+    in.centre = u * (0.5 * (w.s_min + w.s_max)) + face * (0.5 * (w.d_min + w.d_max) - w.plane(3));
+    in.centre.z() = 0.5 * (w.z_min + w.z_max);
+    // Free side: towards the map's centroid (the inside of the building).
+    in.normal = face.dot(centroid_ - in.centre) < 0 ? -face : face;
+    in.yaw = std::atan2(u.y(), u.x());
+    in.size = Eigen::Vector3d(w.s_max - w.s_min, w.d_max - w.d_min, w.z_max - w.z_min);
+    list.push_back(in);
+    axes.push_back(Eigen::Vector3d::Zero());
+  }
+  const int ground_id = static_cast<int>(list.size()), roof_id = ground_id + 1;
+  for (Label surface : {Label::kGround, Label::kRoof}) {
+    SiteInstance in;
+    in.label = surface;
+    in.normal = surface == Label::kGround ? out_.ground_normal : out_.roof_normal;
+    list.push_back(in);
+    axes.push_back(Eigen::Vector3d::Zero());
+  }
+
+  // Per point: its voxel's instance, except points closer to the floor or roof cloth than to
+  // the wall face they were grouped with (corners), and beams under the roof.
+  const auto ground = static_cast<std::uint8_t>(Label::kGround), roof = static_cast<std::uint8_t>(Label::kRoof);
+  ParallelFor(n, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      if (!finite_[i]) continue;
+      std::uint8_t& label = out_.label[i];
+      std::int32_t& instance = out_.instance[i];
+      if (label == ground || label == roof) {
+        instance = label == ground ? ground_id : roof_id;
+        continue;
+      }
+      const int v = vox_.of_point[i];
+      const int id = v >= 0 ? voxel_instance[v] : -1;
+      const bool near_floor = ground_found_ && ground_.distance[i] < o_.surface_band;
+      const bool near_roof = roof_found_ && roof_.distance[i] < o_.surface_band;
+      double keep = 0.5 * o_.surface_band;  // points closer than this to the cloth are floor/roof
+      if (id >= first_wall) {
+        const Wall& w = walls_[id - first_wall];
+        const double d = w.plane.head<3>().cast<float>().dot(points_[i]) + w.plane(3);
+        keep = d < w.d_min ? w.d_min - d : d > w.d_max ? d - w.d_max : std::min(d - w.d_min, w.d_max - d);
+      }
+      if (near_floor && ground_.distance[i] < keep) {
+        label = ground, instance = ground_id;
+      } else if (near_roof && roof_.distance[i] < keep) {
+        label = roof, instance = roof_id;
+      } else if (id >= 0) {
+        label = static_cast<std::uint8_t>(list[id].label), instance = id;
+      } else if (roof_found_ && roof_.distance[i] < o_.roof_band) {
+        label = roof, instance = roof_id;
+      }
+    }
+  }, 8192);
+
+  // Counts and bounds in one pass, then ids renumbered over the non-empty instances.
+  std::vector<std::int64_t> count(list.size(), 0);
+  std::vector<Eigen::Vector3d> lo(list.size(), Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()));
+  std::vector<Eigen::Vector3d> hi(list.size(), -lo[0]);
+  for (std::size_t i = 0; i < n; ++i) {
+    const int id = out_.instance[i];
+    if (id < 0) continue;
+    ++count[id];
+    lo[id] = lo[id].cwiseMin(points_[i].cast<double>());
+    hi[id] = hi[id].cwiseMax(points_[i].cast<double>());
+  }
+  std::vector<std::int32_t> remap(list.size(), -1);
+  for (std::size_t k = 0; k < list.size(); ++k) {
+    if (count[k] == 0) continue;
+    SiteInstance in = list[k];
+    in.id = static_cast<int>(out_.instances.size());
+    remap[k] = in.id;
+    in.bbox_min = lo[k], in.bbox_max = hi[k];
+    if (in.label == Label::kGround || in.label == Label::kRoof) {
+      in.centre = 0.5 * (lo[k] + hi[k]);
+      in.size = hi[k] - lo[k];
+    }
+    out_.instances.push_back(in);
+    out_.instance_points.push_back(count[k]);
+    out_.column_axis.push_back(axes[k]);
+  }
+  for (std::int32_t& id : out_.instance) {
+    if (id >= 0) id = remap[id];
+  }
+}
+
+Segmentation Segmenter::Run() {
+  const std::size_t n = points_.size();
+  out_.label.assign(n, 0);
+  out_.instance.assign(n, -1);
+  finite_.assign(n, 0);
+  std::size_t finite_count = 0;
+  z_lo_ = std::numeric_limits<double>::infinity(), z_hi_ = -z_lo_;
+  for (std::size_t i = 0; i < n; ++i) {
+    finite_[i] = points_[i].allFinite();
+    if (!finite_[i]) continue;
+    ++finite_count;
+    centroid_ += points_[i].cast<double>();
+    z_lo_ = std::min(z_lo_, double(points_[i].z())), z_hi_ = std::max(z_hi_, double(points_[i].z()));
+  }
+  if (finite_count == 0) return out_;
+  centroid_ /= static_cast<double>(finite_count);
+
+  auto t = Clock::now();
+  GroundAndRoof();
+  out_.timings["ground_roof"] = Since(t);
+  t = Clock::now();
+  FindColumns(false);  // free-standing columns before the wall planes cut through them
+  out_.timings["columns_free"] = Since(t);
+  t = Clock::now();
+  FindWalls();
+  MergeWalls();
+  AbsorbIntoWalls();
+  out_.timings["walls"] = Since(t);
+  t = Clock::now();
+  FindColumns(true);  // columns on walls (pilasters) and in clutter, with the walls removed
+  out_.timings["columns_attached"] = Since(t);
+  Finish();
+  return std::move(out_);
+}
+
+}  // namespace
+
+Segmentation Segment(const SegmentOptions& options, const std::vector<Eigen::Vector3f>& points) {
+  options.Check();
+  pcl::console::setVerbosityLevel(pcl::console::L_ERROR);  // degenerate RANSAC samples are expected
+  const auto t = Clock::now();
+  Segmentation s = Segmenter(options, points).Run();
+  s.timings["total"] = Since(t);
+  return s;
+}
+
+}  // namespace mavis

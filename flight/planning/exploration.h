@@ -1,0 +1,50 @@
+// Exploration before a scan (paper, Alg. 2): a per-instance task map updated by ray casting
+// LiDAR frames, the exploration rate α, exploration goals, and Check&Replan of the scan path.
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "datasets/site.h"
+#include "flight/planning/astar.h"
+#include "flight/planning/scan_path.h"
+#include "flight/planning/voxel_map.h"
+
+namespace mavis {
+
+struct ExplorationOptions {
+  double tau = 0.7;            // τ: explored share of the neighbourhood before scanning
+  double margin = 0.6;         // metres beyond D that belong to the instance's neighbourhood
+  int column_goals = 4;        // goals evenly spaced around a column
+  int wall_goals = 3;          // goals along a wall on its free side
+  double max_range = 12.0;     // LiDAR returns beyond this clear the ray without a hit
+  // Successive attempts fly the goals at these fractions of the safe band [h_min, h_max].
+  std::vector<double> height_fractions = {0.5, 0.2, 0.8};
+  void Check() const;
+};
+
+// The instance's neighbourhood: columns, the box of radius r + D + margin around the axis;
+// walls, the slab from the front face to D + margin on the free side; z within [h_min, h_max].
+Eigen::AlignedBox3d ExplorationRegion(const SiteInstance& instance, double distance, double h_min, double h_max,
+                                      const ExplorationOptions& options);
+
+// α = known voxels / all voxels of the region.
+double ExplorationRate(const VoxelMap& task_map, const Eigen::AlignedBox3d& region);
+
+// Goals of attempt k (0, 1, ...): columns, points around the centre at r + D; walls, points
+// along the wall at D + margin on the free side; heights from height_fractions[k mod size].
+std::vector<Eigen::Vector3d> ExplorationGoals(const SiteInstance& instance, double distance, double h_min,
+                                              double h_max, int attempt, const ExplorationOptions& options);
+
+// UpdateTaskMap: one LiDAR frame (sensor origin and returns, world frame) ray cast into the map.
+void UpdateTaskMap(VoxelMap* task_map, const Eigen::Vector3d& origin, const std::vector<Eigen::Vector3d>& returns,
+                   const ExplorationOptions& options);
+
+// Check&Replan: waypoints in blocked voxels are dropped and blocked legs between consecutive
+// waypoints are replaced by A* detours (line-of-sight shortcut, yaw held from the leg's start).
+// Returns false when some leg has no detour.
+bool CheckAndReplan(const VoxelMap& map, ScanPath* path, AStar* astar);
+
+}  // namespace mavis

@@ -1,0 +1,104 @@
+// The world model: a hashed voxel grid (paper, Sec. IV-B-1) with free / occupied / inflated
+// states, built from a point cloud or updated by ray casting LiDAR frames.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+namespace mavis {
+
+// The paper's values 0 / 1 / 2; kUnknown is a voxel the map has never seen.
+enum class VoxelState : std::uint8_t { kFree = 0, kOccupied = 1, kInflated = 2, kUnknown = 255 };
+
+// Open-addressing hash table keyed by the voxel index L = floor(p / r). The bucket comes from
+// the paper's hash_Index = L_x + L_y·n_x + L_z·n_x·n_y (n_x = 73856093, n_y = 83492791), spread by a
+// multiplicative mix; the full index is stored so distinct voxels never alias.
+class VoxelMap {
+ public:
+  explicit VoxelMap(double resolution = 0.1);
+
+  double resolution() const { return resolution_; }
+  std::size_t size() const { return size_; }
+  void Reserve(std::size_t voxels);
+  void Clear();
+
+  Eigen::Vector3i Index(const Eigen::Vector3d& p) const;
+  Eigen::Vector3d Centre(const Eigen::Vector3i& index) const;
+  static std::uint64_t HashIndex(const Eigen::Vector3i& l) {
+    // Unsigned arithmetic: the paper's sum, wrapping instead of overflowing.
+    return static_cast<std::uint64_t>(static_cast<std::int64_t>(l.x())) +
+           static_cast<std::uint64_t>(static_cast<std::int64_t>(l.y())) * kNx +
+           static_cast<std::uint64_t>(static_cast<std::int64_t>(l.z())) * kNx * kNy;
+  }
+
+  VoxelState Get(const Eigen::Vector3i& index) const {
+    const std::uint64_t key = Pack(index);
+    const std::size_t mask = keys_.size() - 1;
+    for (std::size_t b = Bucket(index);; b = (b + 1) & mask) {
+      const std::uint64_t k = keys_[b];
+      if (k == key) return static_cast<VoxelState>(states_[b]);
+      if (k == kEmpty) return VoxelState::kUnknown;
+    }
+  }
+  VoxelState Get(const Eigen::Vector3d& p) const { return Get(Index(p)); }
+  void Set(const Eigen::Vector3i& index, VoxelState state);
+  // Occupied or inflated: what planners must avoid. Unknown counts as free here.
+  bool Blocked(const Eigen::Vector3i& index) const {
+    const VoxelState s = Get(index);
+    return s == VoxelState::kOccupied || s == VoxelState::kInflated;
+  }
+  bool Blocked(const Eigen::Vector3d& p) const { return Blocked(Index(p)); }
+  // Any blocked voxel on the straight segment a→b (sampled at half the resolution).
+  bool SegmentBlocked(const Eigen::Vector3d& a, const Eigen::Vector3d& b) const;
+
+  void InsertOccupied(const std::vector<Eigen::Vector3d>& points);
+  // Marks every unknown or free voxel within `radius` of an occupied one as inflated.
+  void Inflate(double radius);
+  // Ray casting (Amanatides–Woo): voxels from `origin` to `end` become free unless occupied,
+  // the end voxel becomes occupied when `hit` (a LiDAR return) and free otherwise (max range).
+  void InsertRay(const Eigen::Vector3d& origin, const Eigen::Vector3d& end, bool hit = true);
+
+  // Voxels of the box in each state; the box is in metres, voxels by their centres.
+  std::size_t CountKnown(const Eigen::AlignedBox3d& box) const;
+  std::size_t CountInBox(const Eigen::AlignedBox3d& box) const;
+
+  template <typename F>
+  void ForEach(F&& f) const {  // f(Eigen::Vector3i index, VoxelState state)
+    for (std::size_t i = 0; i < keys_.size(); ++i)
+      if (keys_[i] != kEmpty) f(Unpack(keys_[i]), static_cast<VoxelState>(states_[i]));
+  }
+
+ private:
+  static constexpr std::uint64_t kEmpty = 0;
+  static constexpr std::uint64_t kNx = 73856093ull;
+  static constexpr std::uint64_t kNy = 83492791ull;
+  static constexpr int kBias = 1 << 20;  // 21 bits per axis: ±104 km at 0.1 m
+  static std::uint64_t Pack(const Eigen::Vector3i& l) {
+    return (std::uint64_t{1} << 63) | (static_cast<std::uint64_t>(l.x() + kBias) << 42) |
+           (static_cast<std::uint64_t>(l.y() + kBias) << 21) | static_cast<std::uint64_t>(l.z() + kBias);
+  }
+  static Eigen::Vector3i Unpack(std::uint64_t key) {
+    constexpr std::uint64_t mask = (std::uint64_t{1} << 21) - 1;
+    return Eigen::Vector3i(static_cast<int>((key >> 42) & mask) - kBias, static_cast<int>((key >> 21) & mask) - kBias,
+                           static_cast<int>(key & mask) - kBias);
+  }
+  std::size_t Bucket(const Eigen::Vector3i& index) const {
+    return static_cast<std::size_t>((HashIndex(index) * 0x9E3779B97F4A7C15ull) >> (64 - bits_));
+  }
+  void Grow();
+
+  double resolution_;
+  double inv_resolution_;
+  std::vector<std::uint64_t> keys_;
+  std::vector<std::uint8_t> states_;
+  std::size_t size_ = 0;
+  int bits_ = 0;
+};
+
+// World model from a prior map: occupied at the points, inflated within `inflation` metres.
+VoxelMap BuildWorldModel(const std::vector<Eigen::Vector3d>& points, double resolution, double inflation);
+
+}  // namespace mavis

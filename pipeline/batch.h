@@ -1,0 +1,32 @@
+// A batch: the stage graph a config describes (site → survey → segment → per instance:
+// capture → triage → refine → splat → report), run phase by phase through the engine.
+#pragma once
+
+#include <filesystem>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "pipeline/engine.h"
+
+namespace mavis {
+
+// The embedded default batch of `mavis demo`: the `small` site, one column.
+nlohmann::json DemoConfig();
+
+// Fills defaults and checks keys and values; throws InputError naming the bad key.
+// `config_dir` resolves relative paths in the config.
+nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const std::filesystem::path& config_dir);
+
+struct BatchResult {
+  std::vector<StageOutcome> stages;
+  std::filesystem::path report;  // report/index.html of the report stage
+};
+
+// Registers the stage types of every module (idempotent).
+void RegisterBuiltinStages();
+
+BatchResult RunBatch(const nlohmann::json& config, const std::filesystem::path& config_dir,
+                     const RunOptions& options, Executor& executor);
+
+}  // namespace mavis

@@ -1,0 +1,109 @@
+#include "pipeline/report.h"
+
+#include <algorithm>
+#include <filesystem>
+
+#include <fmt/format.h>
+
+#include "core/fs.h"
+
+namespace mavis {
+namespace {
+namespace fs = std::filesystem;
+
+std::string Escape(const std::string& s) {
+  std::string out;
+  for (char c : s) {
+    switch (c) {
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '&': out += "&amp;"; break;
+      case '"': out += "&quot;"; break;
+      default: out += c;
+    }
+  }
+  return out;
+}
+
+std::string FormatValue(const nlohmann::json& v) {
+  if (v.is_number_float()) return fmt::format("{:.4g}", v.get<double>());
+  if (v.is_string()) return Escape(v.get<std::string>());
+  return Escape(v.dump());
+}
+
+std::string MetricsCell(const nlohmann::json& metrics) {
+  std::string cell;
+  for (const auto& [name, value] : metrics.items()) {
+    if (value.is_structured()) continue;
+    cell += fmt::format("<span class=m>{}&nbsp;=&nbsp;{}</span> ", Escape(name), FormatValue(value));
+  }
+  return cell;
+}
+
+// Copies up to `limit` files of `dir` whose names end in `suffix` into the report; returns their names.
+std::vector<std::string> CopyFigures(const fs::path& dir, const std::string& suffix, std::size_t limit,
+                                     const fs::path& report_dir, const std::string& prefix) {
+  std::vector<fs::path> found;
+  if (fs::exists(dir)) {
+    for (const auto& e : fs::recursive_directory_iterator(dir)) {
+      const std::string name = e.path().filename().string();
+      if (e.is_regular_file() && name.size() >= suffix.size() &&
+          name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0) {
+        found.push_back(e.path());
+      }
+    }
+  }
+  std::sort(found.begin(), found.end());
+  std::vector<std::string> names;
+  for (std::size_t i = 0; i < found.size() && i < limit; ++i) {
+    std::string name = prefix + found[i].filename().string();
+    std::replace(name.begin(), name.end(), '/', '_');
+    fs::copy_file(found[i], report_dir / name, fs::copy_options::overwrite_existing);
+    names.push_back(name);
+  }
+  return names;
+}
+
+}  // namespace
+
+nlohmann::json RunReportStage(const StageContext& ctx) {
+  std::string rows, figures;
+  int stages = 0;
+  double seconds = 0;
+  for (const auto& [id, dir] : ctx.inputs) {
+    const nlohmann::json manifest = nlohmann::json::parse(ReadTextFile(dir / "manifest.json"));
+    const double s = manifest["timings"].value("seconds", 0.0);
+    seconds += s;
+    ++stages;
+    rows += fmt::format("<tr><td>{}</td><td><code>{}</code></td><td>{:.1f}</td><td>{}</td></tr>\n", Escape(id),
+                        manifest.value("key", "").substr(0, 12), s, MetricsCell(manifest["metrics"]));
+    std::string prefix = id + "_";
+    std::replace(prefix.begin(), prefix.end(), '/', '_');
+    const std::string type = manifest.value("type", "");
+    std::vector<std::string> images;
+    if (type == "triage") images = CopyFigures(dir, ".svg", 1, ctx.out_dir, prefix);
+    if (type == "splat") images = CopyFigures(dir / "renders", ".png", 3, ctx.out_dir, prefix);
+    if (!images.empty()) {
+      figures += fmt::format("<h3>{}</h3>\n<div class=figs>", Escape(id));
+      for (const auto& img : images) figures += fmt::format("<img src=\"{}\" alt=\"{}\">", img, Escape(img));
+      figures += "</div>\n";
+    }
+  }
+  const std::string html = fmt::format(R"(<!doctype html>
+<html><head><meta charset="utf-8"><title>mavis report</title>
+<style>body{{font-family:sans-serif;margin:2em;max-width:90em}}table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:4px 8px;vertical-align:top;text-align:left}}.m{{white-space:nowrap;margin-right:1em}}
+.figs img{{max-width:48%;margin:4px;border:1px solid #ddd}}</style></head>
+<body><h1>mavis batch report</h1>
+<p>{} stages, {:.1f} s of stage time. Every stage's folder holds its manifest.json with parameters, input keys and outputs.</p>
+<table><tr><th>stage</th><th>key</th><th>seconds</th><th>metrics</th></tr>
+{}</table>
+<h2>Figures</h2>
+{}</body></html>
+)",
+                                       stages, seconds, rows, figures);
+  WriteFileAtomic(ctx.out_dir / "index.html", html);
+  return {{"stages", stages}, {"stage_seconds", seconds}};
+}
+
+}  // namespace mavis

@@ -1,0 +1,161 @@
+// The stage types of a batch: thin wrappers that turn a StageContext into module calls.
+#include <filesystem>
+#include <mutex>
+#include <set>
+
+#include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
+
+#include "capture/scripted_capture.h"
+#include "capture/survey.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/image.h"
+#include "datasets/capture_log.h"
+#include "datasets/site.h"
+#include "datasets/site_generator.h"
+#include "datasets/tum.h"
+#include "flight/perception/segment.h"
+#include "pipeline/batch.h"
+#include "pipeline/report.h"
+#include "quality/triage.h"
+#include "recon/refine.h"
+#include "splatting/data.h"
+#include "splatting/trainer.h"
+
+namespace mavis {
+namespace {
+namespace fs = std::filesystem;
+
+// Options of a stage from its parameters: defaults for absent keys, then Check().
+template <typename T>
+T OptionsFrom(const StageContext& ctx, const std::string& key) {
+  T options;
+  try {
+    if (ctx.params.contains(key)) options = ctx.params.at(key).get<T>();
+  } catch (const nlohmann::json::exception& e) {
+    ThrowInput("stage {}: parameter '{}': {}", ctx.stage_id, key, e.what());
+  }
+  options.Check();
+  return options;
+}
+
+fs::path SiteDir(const StageContext& ctx) { return ctx.inputs.at("site") / "site"; }
+
+nlohmann::json RunSiteStage(const StageContext& ctx) {
+  Site site = ctx.files.count("site") ? ReadSite(ctx.files.at("site")) : GenerateSite(OptionsFrom<SiteOptions>(ctx, "site"));
+  WriteSite(ctx.out_dir / "site", site);
+  int columns = 0, walls = 0;
+  for (const auto& i : site.instances) {
+    columns += i.label == Label::kColumn;
+    walls += i.label == Label::kWall;
+  }
+  return {{"faces", site.mesh.faces.size()}, {"columns", columns}, {"walls", walls}};
+}
+
+nlohmann::json RunSurveyStage(const StageContext& ctx) {
+  const SurveyOptions options = OptionsFrom<SurveyOptions>(ctx, "survey");
+  const SurveyResult result = RunSurvey(ReadSite(SiteDir(ctx)), options);
+  WriteSurvey(ctx.out_dir, result, options);
+  return {{"map_points", result.map.points.size()},
+          {"lidar_points", result.points_simulated},
+          {"path_m", result.path_length},
+          {"final_drift_m", result.final_drift}};
+}
+
+nlohmann::json RunSegmentStage(const StageContext& ctx) {
+  // The survey map carries the true label of every point, so it is also the truth.
+  const fs::path map = ctx.inputs.at("survey") / "map.ply";
+  return RunSegment(OptionsFrom<SegmentOptions>(ctx, "segment"), map, &map, ctx.out_dir);
+}
+
+nlohmann::json RunCaptureStage(const StageContext& ctx) {
+  const OrbitOptions orbit = OptionsFrom<OrbitOptions>(ctx, "orbit");
+  CaptureOptions capture = OptionsFrom<CaptureOptions>(ctx, "capture");
+  capture.ground_truth = true;  // instance masks for the masked PSNR of the splat stage
+  return CaptureOrbit(ReadSite(SiteDir(ctx)), orbit, capture, ctx.out_dir / "log").ToJson();
+}
+
+nlohmann::json RunTriageStage(const StageContext& ctx) {
+  return RunTriage(OptionsFrom<TriageOptions>(ctx, "triage"), ctx.inputs.at("capture") / "log", ctx.out_dir);
+}
+
+nlohmann::json RunRefineStage(const StageContext& ctx) {
+  RefineOptions options = OptionsFrom<RefineOptions>(ctx, "refine");
+  options.site = SiteDir(ctx);
+  options.map = ctx.inputs.at("survey") / "map.ply";
+  const fs::path keep = ctx.inputs.at("triage") / "keep.txt";
+  const fs::path instances = ctx.out_dir / "instance.json";
+  WriteFileAtomic(instances, nlohmann::json{{"instances", {ctx.params.at("instance")}}}.dump(2));
+  return RunRefine(options, ctx.inputs.at("capture") / "log", &keep, &instances, ctx.out_dir);
+}
+
+// The frames the refine stage kept, with their refined poses and the instance's masks from
+// the simulator's ground truth: the training set of one instance.
+fs::path WriteTrainingLog(const fs::path& capture_log, const fs::path& refine_dir, int site_instance,
+                          const fs::path& out) {
+  const CaptureLog log = ReadCaptureLog(capture_log);
+  std::map<double, Rigid3d> refined;
+  for (const auto& p : ReadTum(refine_dir / "poses.tum")) refined[p.timestamp] = p.pose;
+  CaptureLogWriter writer(out);
+  for (CaptureFrame frame : log.frames) {
+    auto it = refined.lower_bound(frame.timestamp - 1e-6);
+    if (it == refined.end() || std::abs(it->first - frame.timestamp) > 1e-6) continue;
+    frame.world_from_cam = it->second;
+    const fs::path image = FrameImagePath(capture_log, frame);
+    const fs::path gt_instance = capture_log / "gt" / (image.stem().string() + "_instance.png");
+    if (fs::exists(gt_instance)) {
+      const cv::Mat ids = ReadImage(gt_instance);
+      cv::Mat mask;
+      if (ids.depth() == CV_16U || ids.depth() == CV_32S || ids.channels() == 1) {
+        cv::Mat ids32;
+        ids.convertTo(ids32, CV_32S);
+        mask = (ids32 == site_instance);
+        WriteImage(writer.staging_dir() / "masks" / (image.stem().string() + ".png"), mask);
+      }
+    }
+    frame.image.clear();
+    writer.AddFrame(frame, ReadImage(image));
+  }
+  CaptureLog metadata = log;
+  metadata.source = "mavis pipeline: refined " + log.source;
+  writer.Finish(metadata);
+  return out;
+}
+
+nlohmann::json RunSplatStage(const StageContext& ctx) {
+  const int instance = ctx.params.value("site_instance", -1);
+  const fs::path refine = ctx.inputs.at("refine");
+  const fs::path log = WriteTrainingLog(ctx.inputs.at("capture") / "log", refine, instance,
+                                        ctx.out_dir / "training_log");
+  SplatDataOptions data;
+  data.data = log;
+  const fs::path points = refine / "points" / (std::to_string(ctx.params.at("instance").at("id").get<int>()) + ".ply");
+  if (fs::exists(points)) data.points = points;
+  data.cache_dir = ctx.out_dir / "cache";
+  data.downscale = ctx.params.value("downscale", 1);
+  data.Check();
+  const nlohmann::json metrics = TrainSplat(OptionsFrom<SplatOptions>(ctx, "splat"), LoadTrainingData(data), ctx.out_dir);
+  // The float image cache is only worth keeping inside one run; the stage output stays small.
+  fs::remove_all(data.cache_dir);
+  fs::remove_all(log);
+  return metrics;
+}
+
+}  // namespace
+
+void RegisterBuiltinStages() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    RegisterStageType({"site", 1, RunSiteStage});
+    RegisterStageType({"survey", 1, RunSurveyStage});
+    RegisterStageType({"segment", 1, RunSegmentStage});
+    RegisterStageType({"capture", 1, RunCaptureStage});
+    RegisterStageType({"triage", 1, RunTriageStage});
+    RegisterStageType({"refine", 1, RunRefineStage});
+    RegisterStageType({"splat", 1, RunSplatStage});
+    RegisterStageType({"report", 1, RunReportStage});
+  });
+}
+
+}  // namespace mavis

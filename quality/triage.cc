@@ -1,0 +1,258 @@
+#include "quality/triage.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <numeric>
+
+#include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/image.h"
+#include "core/log.h"
+#include "core/parallel.h"
+#include "datasets/capture_log.h"
+
+namespace mavis {
+
+void TriageOptions::Check() const {
+  MAVIS_CHECK_INPUT(policy == "niqe" || policy == "relative" || policy == "combined",
+                    "TriageOptions.policy: '{}' is not one of niqe, relative, combined", policy);
+  MAVIS_CHECK_INPUT(analysis_width == 0 || analysis_width >= kNiqeBlock,
+                    "TriageOptions.analysis_width: {} must be 0 or at least {}", analysis_width, kNiqeBlock);
+  MAVIS_CHECK_INPUT(s_dis >= 0 && s_dis <= 1, "TriageOptions.s_dis: {} is not in [0, 1]", s_dis);
+  MAVIS_CHECK_INPUT(relative_threshold > 0 && relative_threshold <= 1,
+                    "TriageOptions.relative_threshold: {} is not in (0, 1]", relative_threshold);
+  MAVIS_CHECK_INPUT(window >= 1, "TriageOptions.window: {} must be at least 1", window);
+  MAVIS_CHECK_INPUT(reference_quantile >= 0 && reference_quantile <= 1,
+                    "TriageOptions.reference_quantile: {} is not in [0, 1]", reference_quantile);
+  MAVIS_CHECK_INPUT(niqe_outlier_ratio >= 1, "TriageOptions.niqe_outlier_ratio: {} must be at least 1",
+                    niqe_outlier_ratio);
+  MAVIS_CHECK_INPUT(fine_sigma >= 0 && fine_sigma <= 2, "TriageOptions.fine_sigma: {} is not in [0, 2]", fine_sigma);
+  MAVIS_CHECK_INPUT(blur_threshold_px >= 0, "TriageOptions.blur_threshold_px: {} is negative", blur_threshold_px);
+}
+
+FrameMeasures MeasureFrame(const cv::Mat& image, const TriageOptions& options, const NiqeModel& model,
+                           const std::string& where) {
+  FrameMeasures m;
+  m.sharpness = MeasureSharpness(image, options.fine_sigma);
+  cv::Mat analysed = image;
+  if (options.analysis_width > 0 && image.cols != options.analysis_width) {
+    const double scale = static_cast<double>(options.analysis_width) / image.cols;
+    cv::resize(image, analysed, cv::Size(options.analysis_width, std::max(1, static_cast<int>(std::lround(image.rows * scale)))),
+               0, 0, scale < 1 ? cv::INTER_AREA : cv::INTER_CUBIC);
+  }
+  m.niqe = NiqeScore(analysed, model, where);
+  return m;
+}
+
+namespace {
+
+double Quantile(std::vector<double> v, double q) {
+  std::sort(v.begin(), v.end());
+  const double pos = q * (v.size() - 1);
+  const std::size_t lo = static_cast<std::size_t>(std::floor(pos));
+  const std::size_t hi = std::min(v.size() - 1, lo + 1);
+  return v[lo] + (pos - lo) * (v[hi] - v[lo]);
+}
+
+std::string ReasonKey(const std::string& reason) { return reason.substr(0, reason.find(':')); }
+
+}  // namespace
+
+std::vector<FrameQuality> DecideTriage(const std::vector<int>& ids, const std::vector<FrameMeasures>& measures,
+                                       const TriageOptions& options) {
+  options.Check();
+  MAVIS_CHECK_INPUT(ids.size() == measures.size(), "DecideTriage: {} ids for {} measures", ids.size(), measures.size());
+  const std::size_t n = ids.size();
+  std::vector<FrameQuality> out(n);
+  if (n == 0) return out;
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  std::vector<double> niqes;
+  for (const FrameMeasures& m : measures) {
+    lo = std::min(lo, m.niqe);
+    hi = std::max(hi, m.niqe);
+    niqes.push_back(m.niqe);
+  }
+  const double median_niqe = Quantile(niqes, 0.5);
+  for (std::size_t i = 0; i < n; ++i) {
+    FrameQuality& q = out[i];
+    const FrameMeasures& m = measures[i];
+    q.frame = ids[i];
+    q.niqe = m.niqe;
+    q.niqe_norm = hi > lo ? (m.niqe - lo) / (hi - lo) : 0.0;  // min-max over the flight, as the paper
+    q.sharpness = m.sharpness.Rms();
+    // Reference per direction: an upper quantile of the neighbours, robust to runs of blurred frames.
+    const std::size_t begin = i >= static_cast<std::size_t>(options.window) ? i - options.window : 0;
+    const std::size_t end = std::min(n, i + options.window + 1);
+    for (int d = 0; d < 4; ++d) {
+      std::vector<double> nb;
+      for (std::size_t j = begin; j < end; ++j) {
+        if (j != i) nb.push_back(measures[j].sharpness.Ratio(d));
+      }
+      if (nb.empty()) continue;
+      const double ref = Quantile(nb, options.reference_quantile);
+      const double rel = ref > 0 ? m.sharpness.Ratio(d) / ref : 1.0;
+      if (rel < q.relative_sharpness) {
+        q.relative_sharpness = rel;
+        q.weakest_direction = DirectionalSharpness::kDegrees[d];
+      }
+    }
+    if (options.policy == "niqe") {
+      if (q.niqe_norm > options.s_dis) q.reason = fmt::format("niqe: normalised NIQE {:.3f} > s_dis {:.3f}", q.niqe_norm, options.s_dis);
+    } else {
+      if (q.relative_sharpness < options.relative_threshold) {
+        q.reason = fmt::format("blur: relative sharpness {:.3f} < {:.3f} at {} deg", q.relative_sharpness,
+                               options.relative_threshold, q.weakest_direction);
+      } else if (options.policy == "combined" && q.niqe_norm > options.s_dis &&
+                 q.niqe > options.niqe_outlier_ratio * median_niqe) {
+        q.reason = fmt::format("niqe_outlier: NIQE {:.3f} > {:.2f} x flight median {:.3f}", q.niqe,
+                               options.niqe_outlier_ratio, median_niqe);
+      }
+    }
+    q.keep = q.reason.empty();
+  }
+  return out;
+}
+
+nlohmann::json TriageMetrics(const std::vector<FrameQuality>& results, const std::vector<double>& blur_px,
+                             const TriageOptions& options) {
+  nlohmann::json m;
+  m["policy"] = options.policy;
+  m["frames"] = results.size();
+  int kept = 0;
+  std::map<std::string, int> by_reason;
+  for (const FrameQuality& q : results) {
+    if (q.keep) {
+      ++kept;
+    } else {
+      ++by_reason[ReasonKey(q.reason)];
+    }
+  }
+  m["kept"] = kept;
+  m["dropped"] = static_cast<int>(results.size()) - kept;
+  m["dropped_by_reason"] = by_reason;
+  int tp = 0, fp = 0, fn = 0, labelled = 0;
+  for (std::size_t i = 0; i < results.size() && i < blur_px.size(); ++i) {
+    if (!std::isfinite(blur_px[i])) continue;
+    ++labelled;
+    const bool blurred = blur_px[i] > options.blur_threshold_px, dropped = !results[i].keep;
+    tp += blurred && dropped;
+    fp += !blurred && dropped;
+    fn += blurred && !dropped;
+  }
+  if (labelled > 0) {
+    m["ground_truth"] = {{"labelled_frames", labelled},
+                         {"blur_threshold_px", options.blur_threshold_px},
+                         {"blurred", tp + fn},
+                         {"true_drops", tp},
+                         {"false_drops", fp},
+                         {"missed", fn},
+                         {"precision", tp + fp > 0 ? static_cast<double>(tp) / (tp + fp) : 1.0},
+                         {"recall", tp + fn > 0 ? static_cast<double>(tp) / (tp + fn) : 1.0}};
+  }
+  return m;
+}
+
+namespace {
+
+std::string Svg(const std::vector<FrameQuality>& r, const TriageOptions& options) {
+  const double width = 960, panel = 170, left = 60, right = 20, top = 30, gap = 50;
+  const double plot_w = width - left - right;
+  const std::size_t n = r.size();
+  auto x_of = [&](std::size_t i) { return left + (n > 1 ? plot_w * i / (n - 1) : plot_w / 2); };
+  std::string s = fmt::format(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{0}\" height=\"{1}\" font-family=\"sans-serif\" font-size=\"12\">\n"
+      "<rect width=\"{0}\" height=\"{1}\" fill=\"white\"/>\n",
+      width, top + 2 * panel + gap + 40);
+  struct Panel {
+    const char* title;
+    double lo, hi, threshold;
+    double (*value)(const FrameQuality&);
+  };
+  const Panel panels[2] = {
+      {"normalised NIQE (policy niqe drops above s_dis)", 0, 1, options.s_dis, [](const FrameQuality& q) { return q.niqe_norm; }},
+      {"relative sharpness (drops below threshold)", 0, 1.5, options.relative_threshold,
+       [](const FrameQuality& q) { return std::min(1.5, q.relative_sharpness); }}};
+  for (int p = 0; p < 2; ++p) {
+    const Panel& pa = panels[p];
+    const double y0 = top + p * (panel + gap);
+    auto y_of = [&](double v) { return y0 + panel * (1 - (v - pa.lo) / (pa.hi - pa.lo)); };
+    s += fmt::format("<text x=\"{}\" y=\"{}\">{}</text>\n", left, y0 - 8, pa.title);
+    s += fmt::format("<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#888\"/>\n", left, y0, plot_w, panel);
+    s += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:g}</text><text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:g}</text>\n",
+                     left - 4, y0 + 4, pa.hi, left - 4, y0 + panel + 4, pa.lo);
+    s += fmt::format("<line x1=\"{}\" x2=\"{}\" y1=\"{:.1f}\" y2=\"{:.1f}\" stroke=\"#d62728\" stroke-dasharray=\"5,4\"/>\n", left,
+                     left + plot_w, y_of(pa.threshold), y_of(pa.threshold));
+    std::string pts;
+    for (std::size_t i = 0; i < n; ++i) pts += fmt::format("{:.1f},{:.1f} ", x_of(i), y_of(pa.value(r[i])));
+    s += fmt::format("<polyline points=\"{}\" fill=\"none\" stroke=\"#1f77b4\"/>\n", pts);
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!r[i].keep) {
+        s += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"3.5\" fill=\"#d62728\"><title>frame {}: {}</title></circle>\n",
+                         x_of(i), y_of(pa.value(r[i])), r[i].frame, r[i].reason);
+      }
+    }
+  }
+  const double yb = top + 2 * panel + gap;
+  s += fmt::format("<text x=\"{}\" y=\"{}\">frame (flight order), {} frames; red: dropped ({} policy)</text>\n</svg>\n",
+                   left, yb + 5, n, options.policy);
+  return s;
+}
+
+}  // namespace
+
+void WriteTriageOutputs(const std::filesystem::path& out_dir, const std::vector<FrameQuality>& results,
+                        const TriageOptions& options, const nlohmann::json& metrics) {
+  std::filesystem::create_directories(out_dir);
+  std::string csv = "frame,niqe,niqe_norm,sharpness,relative_sharpness,keep,reason\n";
+  std::string keep;
+  for (const FrameQuality& q : results) {
+    csv += fmt::format("{},{:.6f},{:.6f},{:.6f},{:.6f},{},\"{}\"\n", q.frame, q.niqe, q.niqe_norm, q.sharpness,
+                       q.relative_sharpness, q.keep ? 1 : 0, q.reason);
+    if (q.keep) keep += fmt::format("{}\n", q.frame);
+  }
+  WriteFileAtomic(out_dir / "quality.csv", csv);
+  WriteFileAtomic(out_dir / "quality.svg", Svg(results, options));
+  WriteFileAtomic(out_dir / "metrics.json", metrics.dump(2) + "\n");
+  WriteFileAtomic(out_dir / "keep.txt", keep);  // last: its presence means the rest is there
+}
+
+nlohmann::json RunTriage(const TriageOptions& options, const std::filesystem::path& log_dir,
+                         const std::filesystem::path& out_dir) {
+  options.Check();
+  const NiqeModel model = options.model.empty() ? DefaultNiqeModel() : LoadNiqeModel(options.model);
+  CaptureLog log = ReadCaptureLog(log_dir);
+  std::stable_sort(log.frames.begin(), log.frames.end(),
+                   [](const CaptureFrame& a, const CaptureFrame& b) { return a.timestamp < b.timestamp; });
+  const std::size_t n = log.frames.size();
+  std::vector<FrameMeasures> measures(n);
+  Progress progress("triage", static_cast<std::int64_t>(n));
+  ParallelFor(n, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const std::filesystem::path path = FrameImagePath(log_dir, log.frames[i]);
+      measures[i] = MeasureFrame(ReadImage(path), options, model, path.string());
+      progress.Add();
+    }
+  });
+  progress.Finish();
+  std::vector<int> ids;
+  std::vector<double> blur;
+  for (const CaptureFrame& f : log.frames) {
+    ids.push_back(f.id);
+    blur.push_back(f.blur_px);
+  }
+  const std::vector<FrameQuality> results = DecideTriage(ids, measures, options);
+  nlohmann::json metrics = TriageMetrics(results, blur, options);
+  metrics["model"] = model.source;
+  WriteTriageOutputs(out_dir, results, options, metrics);
+  spdlog::info("triage: kept {} of {} frames ({} policy), outputs in {}", metrics["kept"].get<int>(), n, options.policy,
+               out_dir.string());
+  return metrics;
+}
+
+}  // namespace mavis

@@ -1,0 +1,71 @@
+// The triage stage: per-frame NIQE and directional sharpness relative to neighbouring frames,
+// a keep/drop decision with a reason per frame, and the files later stages read (docs/quality.md).
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "quality/niqe.h"
+#include "quality/sharpness.h"
+
+namespace mavis {
+
+struct TriageOptions {
+  // "niqe": the paper's rule (drop when normalised NIQE > s_dis); "relative": drop when a
+  // frame is much less sharp than its neighbours in some direction; "combined": relative,
+  // plus frames whose NIQE is an outlier of the flight.
+  std::string policy = "combined";
+  std::string model;              // NIQE model file; empty = the built-in default model
+  int analysis_width = 640;       // frames are resized to this width before NIQE (0 = as stored)
+  double s_dis = 0.7;             // niqe policy: threshold on min-max normalised NIQE
+  double relative_threshold = 0.775;  // drop when the fine/coarse detail ratio / neighbours' reference < this in any direction
+  int window = 7;                    // neighbours on each side forming the reference
+  double reference_quantile = 0.75;  // the reference is this quantile of the neighbours' energies
+  double niqe_outlier_ratio = 2.0;   // combined: also drop when niqe_norm > s_dis and niqe > ratio × flight median
+  double fine_sigma = 0.7;           // Gaussian (px) before the fine-scale energies, against sensor noise
+  double blur_threshold_px = 3.0;    // metrics: frames with blur_px above this should be dropped
+  void Check() const;
+};
+
+// What is measured on one frame (independent of the other frames).
+struct FrameMeasures {
+  double niqe = 0;
+  DirectionalSharpness sharpness;
+};
+
+struct FrameQuality {
+  int frame = 0;
+  double niqe = 0, niqe_norm = 0;
+  double sharpness = 0;           // RMS gradient, grey levels per px
+  double relative_sharpness = 1;  // min over directions of detail ratio / neighbours' reference
+  int weakest_direction = 0;      // degrees, where relative_sharpness was found
+  bool keep = true;
+  std::string reason;             // empty when kept
+};
+
+FrameMeasures MeasureFrame(const cv::Mat& image, const TriageOptions& options, const NiqeModel& model,
+                           const std::string& where = "frame");
+
+// Decisions for frames in flight order (`ids` and `measures` in the same order).
+std::vector<FrameQuality> DecideTriage(const std::vector<int>& ids, const std::vector<FrameMeasures>& measures,
+                                       const TriageOptions& options);
+
+// frames, kept, dropped by reason; with ground truth (finite blur_px, same order) also
+// precision and recall of "dropped" against blur_px > blur_threshold_px.
+nlohmann::json TriageMetrics(const std::vector<FrameQuality>& results, const std::vector<double>& blur_px,
+                             const TriageOptions& options);
+
+// quality.csv, keep.txt (kept frame ids, one per line), quality.svg, each written atomically.
+void WriteTriageOutputs(const std::filesystem::path& out_dir, const std::vector<FrameQuality>& results,
+                        const TriageOptions& options, const nlohmann::json& metrics);
+
+// The stage: reads the capture log in `log_dir`, measures every frame (in parallel), decides,
+// writes the outputs and metrics.json to `out_dir`, returns the metrics.
+nlohmann::json RunTriage(const TriageOptions& options, const std::filesystem::path& log_dir,
+                         const std::filesystem::path& out_dir);
+
+}  // namespace mavis

@@ -1,0 +1,58 @@
+// Bundle adjustment with Ceres on SuiteSparse: reprojection residuals under a robust loss,
+// a weak prior per pose (scale and gauge come from the flight), optional intrinsics.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "recon/reconstruction.h"
+
+namespace mavis {
+
+struct BundleAdjustmentOptions {
+  std::string loss = "huber";               // "huber", "cauchy" or "none"
+  double loss_scale = 1.0;                  // px where the robust loss starts to bend
+  double prior_position_sigma = 0.05;       // m, RMS error of a poses.tum position (all axes)
+  double prior_rotation_sigma_deg = 1.0;    // deg, RMS error of a poses.tum rotation
+  bool refine_focal = false;
+  bool refine_principal_point = false;
+  bool refine_distortion = false;           // only the coefficients the camera model has
+  std::string linear_solver = "sparse_schur";  // or "sparse_normal_cholesky" (both SuiteSparse)
+  int max_iterations = 100;
+  double function_tolerance = 1e-8;
+  void Check() const;  // throws InputError naming the field
+};
+
+struct BundleAdjustmentSummary {
+  bool usable = false;  // Ceres ended with a usable solution
+  int iterations = 0;
+  int images = 0;
+  int points = 0;
+  int residuals = 0;
+  double initial_cost = 0.0;
+  double final_cost = 0.0;
+  double seconds = 0.0;
+  std::string report;  // Ceres' brief report
+  nlohmann::json ToJson() const;
+};
+
+// Adjusts every non-excluded image with observations, every triangulated point and, when
+// asked, the camera. Excluded images and untriangulated points are left as they are.
+BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& options, Reconstruction& reconstruction);
+
+struct ReprojectionStats {
+  int observations = 0;
+  double mean = 0.0, median = 0.0, p95 = 0.0, max = 0.0;  // px
+  std::vector<double> per_image_mean;                     // px; NaN without observations
+  std::vector<int> per_image_count;
+  nlohmann::json ToJson() const;  // without the per-image lists
+};
+ReprojectionStats ComputeReprojectionStats(const Reconstruction& reconstruction);
+
+// Drops inliers above `max_error` px and points left with fewer than two; returns the number
+// of observations dropped.
+int FilterObservations(Reconstruction& reconstruction, double max_error);
+
+}  // namespace mavis

@@ -1,0 +1,211 @@
+#include "recon/matching.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <unordered_map>
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/features2d.hpp>
+
+#include "core/error.h"
+
+namespace mavis {
+
+void MatchingOptions::Check() const {
+  MAVIS_CHECK_INPUT(min_baseline >= 0 && max_baseline > min_baseline,
+                    "matching.min_baseline/max_baseline: {} / {} must satisfy 0 <= min < max", min_baseline,
+                    max_baseline);
+  MAVIS_CHECK_INPUT(max_view_angle_deg > 0 && max_view_angle_deg <= 180,
+                    "matching.max_view_angle_deg: {} is not in (0, 180]", max_view_angle_deg);
+  MAVIS_CHECK_INPUT(scene_depth > 0, "matching.scene_depth: {} must be positive", scene_depth);
+  MAVIS_CHECK_INPUT(min_overlap >= 0 && min_overlap <= 1, "matching.min_overlap: {} is not in [0, 1]", min_overlap);
+  MAVIS_CHECK_INPUT(max_pairs_per_image > 0, "matching.max_pairs_per_image: {} must be positive",
+                    max_pairs_per_image);
+  MAVIS_CHECK_INPUT(ratio > 0 && ratio <= 1, "matching.ratio: {} is not in (0, 1]", ratio);
+  MAVIS_CHECK_INPUT(epipolar_sigmas > 0, "matching.epipolar_sigmas: {} must be positive", epipolar_sigmas);
+  MAVIS_CHECK_INPUT(ransac_threshold_px > 0, "matching.ransac_threshold_px: {} must be positive",
+                    ransac_threshold_px);
+  MAVIS_CHECK_INPUT(min_matches >= 5, "matching.min_matches: {} must be at least 5", min_matches);
+}
+
+namespace {
+
+// World points spread over the frustum around the expected scene depth.
+std::vector<Eigen::Vector3d> FrustumSamples(const MatchingOptions& o, const Camera& camera, const Rigid3d& cam_from_world) {
+  const Rigid3d world_from_cam = cam_from_world.Inverse();
+  std::vector<Eigen::Vector3d> samples;
+  for (int gy = 0; gy < 4; ++gy) {
+    for (int gx = 0; gx < 4; ++gx) {
+      const Eigen::Vector2d px((gx + 0.5) / 4.0 * camera.width, (gy + 0.5) / 4.0 * camera.height);
+      const Eigen::Vector3d ray = camera.CamFromImg(px);
+      for (double f : {0.6, 1.0, 1.6}) samples.push_back(world_from_cam * (ray * (o.scene_depth * f)));
+    }
+  }
+  return samples;
+}
+
+double Overlap(const Camera& camera, const std::vector<Eigen::Vector3d>& samples, const Rigid3d& cam_from_world) {
+  int seen = 0;
+  for (const Eigen::Vector3d& x : samples) {
+    const Eigen::Vector3d p = cam_from_world * x;
+    if (p.z() <= 0.05) continue;
+    const Eigen::Vector2d px = camera.ImgFromCam(p);
+    if (px.x() >= 0 && px.y() >= 0 && px.x() < camera.width && px.y() < camera.height) ++seen;
+  }
+  return static_cast<double>(seen) / static_cast<double>(samples.size());
+}
+
+}  // namespace
+
+std::vector<std::pair<int, int>> SelectPairs(const MatchingOptions& o, const Reconstruction& rec) {
+  o.Check();
+  const int n = static_cast<int>(rec.images.size());
+  std::vector<std::vector<Eigen::Vector3d>> samples(n);
+  std::vector<Eigen::Vector3d> centre(n), axis(n);
+  for (int i = 0; i < n; ++i) {
+    samples[i] = FrustumSamples(o, rec.camera, rec.images[i].cam_from_world);
+    centre[i] = rec.Centre(i);
+    axis[i] = rec.images[i].cam_from_world.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+  }
+  const double min_cos = std::cos(o.max_view_angle_deg * M_PI / 180.0);
+  std::vector<std::vector<std::pair<double, int>>> partners(n);
+  for (int i = 0; i < n; ++i) {
+    for (int j = i + 1; j < n; ++j) {
+      const double baseline = (centre[i] - centre[j]).norm();
+      if (baseline < o.min_baseline || baseline > o.max_baseline || axis[i].dot(axis[j]) < min_cos) continue;
+      const double overlap = std::min(Overlap(rec.camera, samples[i], rec.images[j].cam_from_world),
+                                      Overlap(rec.camera, samples[j], rec.images[i].cam_from_world));
+      if (overlap < o.min_overlap) continue;
+      partners[i].push_back({overlap, j});
+      partners[j].push_back({overlap, i});
+    }
+  }
+  std::vector<std::pair<int, int>> pairs;
+  for (int i = 0; i < n; ++i) {
+    auto& p = partners[i];
+    std::sort(p.begin(), p.end(), [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second < b.second); });
+    if (static_cast<int>(p.size()) > o.max_pairs_per_image) p.resize(o.max_pairs_per_image);
+    for (const auto& [overlap, j] : p) pairs.emplace_back(std::min(i, j), std::max(i, j));
+  }
+  std::sort(pairs.begin(), pairs.end());
+  pairs.erase(std::unique(pairs.begin(), pairs.end()), pairs.end());
+  return pairs;
+}
+
+Eigen::Matrix3d EssentialFromPoses(const Rigid3d& cam1_from_world, const Rigid3d& cam2_from_world) {
+  const Rigid3d cam2_from_cam1 = cam2_from_world * cam1_from_world.Inverse();
+  const Eigen::Vector3d& t = cam2_from_cam1.translation;
+  Eigen::Matrix3d tx;
+  tx << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+  return tx * cam2_from_cam1.rotation.toRotationMatrix();
+}
+
+double SampsonDistance(const Eigen::Matrix3d& e, const Eigen::Vector2d& x1, const Eigen::Vector2d& x2) {
+  const Eigen::Vector3d h1 = x1.homogeneous(), h2 = x2.homogeneous();
+  const Eigen::Vector3d ex1 = e * h1, etx2 = e.transpose() * h2;
+  const double num = h2.dot(ex1);
+  const double den = ex1.x() * ex1.x() + ex1.y() * ex1.y() + etx2.x() * etx2.x() + etx2.y() * etx2.y();
+  return den > 0 ? std::abs(num) / std::sqrt(den) : std::abs(num);
+}
+
+double EpipolarGate(const MatchingOptions& o, const Camera& camera, double prior_position_sigma,
+                    double prior_rotation_sigma_deg) {
+  const double f = std::max(camera.fx(), camera.fy());
+  // Two independent frame errors add up (√2); a rotation error moves rays by its angle, a
+  // position error by itself over the depth.
+  const double pose = std::sqrt(2.0) * (prior_rotation_sigma_deg * M_PI / 180.0 + prior_position_sigma / o.scene_depth);
+  return o.epipolar_sigmas * pose + 2.0 * o.ransac_threshold_px / f;
+}
+
+PairMatches MatchPair(const MatchingOptions& o, const Reconstruction& rec, int i1, int i2, const cv::Mat& d1,
+                      const cv::Mat& d2, double gate) {
+  PairMatches out{i1, i2, {}};
+  if (d1.rows < 2 || d2.rows < 2) return out;
+  cv::Ptr<cv::DescriptorMatcher> matcher;
+  if (d1.type() == CV_32F) matcher = cv::makePtr<cv::FlannBasedMatcher>(cv::makePtr<cv::flann::KDTreeIndexParams>(4), cv::makePtr<cv::flann::SearchParams>(64));
+  else matcher = cv::BFMatcher::create(cv::NORM_HAMMING);
+  std::vector<std::vector<cv::DMatch>> knn;
+  matcher->knnMatch(d1, d2, knn, 2);
+  const RefineImage& im1 = rec.images[i1];
+  const RefineImage& im2 = rec.images[i2];
+  const Eigen::Matrix3d e = EssentialFromPoses(im1.cam_from_world, im2.cam_from_world);
+  std::vector<std::pair<int, int>> candidates;
+  std::vector<int> used(d2.rows, -1);
+  for (const auto& m : knn) {
+    if (m.size() < 2 || m[0].distance > o.ratio * m[1].distance) continue;
+    const int a = m[0].queryIdx, b = m[0].trainIdx;
+    if (SampsonDistance(e, im1.rays[a], im2.rays[b]) > gate) continue;
+    if (used[b] >= 0) {  // two keypoints claim the same partner: neither is trusted
+      candidates[used[b]].second = -1;
+      continue;
+    }
+    used[b] = static_cast<int>(candidates.size());
+    candidates.emplace_back(a, b);
+  }
+  std::erase_if(candidates, [](const auto& c) { return c.second < 0; });
+  if (static_cast<int>(candidates.size()) < o.min_matches) return out;
+  std::vector<cv::Point2d> p1, p2;
+  for (const auto& [a, b] : candidates) {
+    p1.emplace_back(im1.rays[a].x(), im1.rays[a].y());
+    p2.emplace_back(im2.rays[b].x(), im2.rays[b].y());
+  }
+  const double f = std::max(rec.camera.fx(), rec.camera.fy());
+  cv::Mat mask;
+  const cv::Mat essential = cv::findEssentialMat(p1, p2, cv::Mat::eye(3, 3, CV_64F), cv::RANSAC, 0.999,
+                                                 o.ransac_threshold_px / f, mask);
+  if (essential.empty() || mask.empty()) return out;
+  for (std::size_t k = 0; k < candidates.size(); ++k) {
+    if (mask.at<std::uint8_t>(static_cast<int>(k))) out.matches.push_back(candidates[k]);
+  }
+  if (static_cast<int>(out.matches.size()) < o.min_matches) out.matches.clear();
+  return out;
+}
+
+int BuildTracks(const std::vector<PairMatches>& pairs, Reconstruction& rec) {
+  const std::size_t n = rec.images.size();
+  std::vector<std::size_t> offset(n + 1, 0);
+  for (std::size_t i = 0; i < n; ++i) offset[i + 1] = offset[i] + rec.images[i].keypoints.size();
+  std::vector<std::size_t> parent(offset[n]);
+  std::iota(parent.begin(), parent.end(), 0);
+  auto find = [&](std::size_t x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  };
+  std::vector<bool> matched(offset[n], false);
+  for (const PairMatches& pm : pairs) {
+    for (const auto& [a, b] : pm.matches) {
+      const std::size_t u = offset[pm.image1] + a, v = offset[pm.image2] + b;
+      matched[u] = matched[v] = true;
+      const std::size_t ru = find(u), rv = find(v);
+      if (ru != rv) parent[std::max(ru, rv)] = std::min(ru, rv);
+    }
+  }
+  std::unordered_map<std::size_t, std::size_t> track_of_root;
+  std::vector<std::vector<TrackElement>> tracks;
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t k = 0; k < rec.images[i].keypoints.size(); ++k) {
+      const std::size_t node = offset[i] + k;
+      if (!matched[node]) continue;
+      auto [it, inserted] = track_of_root.try_emplace(find(node), tracks.size());
+      if (inserted) tracks.emplace_back();
+      tracks[it->second].push_back({static_cast<int>(i), static_cast<int>(k)});
+    }
+  }
+  rec.points.clear();
+  int dropped = 0;
+  for (std::vector<TrackElement>& track : tracks) {
+    bool conflict = false;
+    for (std::size_t a = 1; a < track.size(); ++a) conflict |= track[a].image == track[a - 1].image;
+    if (conflict || track.size() < 2) {
+      ++dropped;
+      continue;
+    }
+    Point3D p;
+    p.track = std::move(track);
+    rec.points.push_back(std::move(p));
+  }
+  return dropped;
+}
+
+}  // namespace mavis

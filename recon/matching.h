@@ -1,0 +1,56 @@
+// Matching guided by the prior poses: candidate pairs from frustum overlap and baseline, ratio
+// test, an epipolar gate the prior error allows, RANSAC on the essential matrix, then tracks.
+#pragma once
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "recon/reconstruction.h"
+
+namespace mavis {
+
+struct MatchingOptions {
+  double min_baseline = 0.02;        // m; closer pairs add no parallax
+  double max_baseline = 4.0;         // m
+  double max_view_angle_deg = 70.0;  // between optical axes
+  double scene_depth = 2.5;          // m, typical distance to the structure; frusta are sampled around it
+  double min_overlap = 0.25;         // fraction of one frustum's samples the other sees (both ways)
+  int max_pairs_per_image = 24;      // best-overlapping partners kept per image
+  double ratio = 0.8;                // Lowe's ratio test
+  double epipolar_sigmas = 3.0;      // Sampson gate in units of what the prior errors explain
+  double ransac_threshold_px = 2.0;  // essential-matrix RANSAC on undistorted keypoints
+  int min_matches = 15;              // a pair with fewer verified matches is dropped
+  void Check() const;
+};
+
+// Pairs (i < j) of images worth matching, judged from cam_from_world.
+std::vector<std::pair<int, int>> SelectPairs(const MatchingOptions& options, const Reconstruction& reconstruction);
+
+// Sampson distance (normalised image plane) of x2ᵀ E x1 for normalised rays x1, x2.
+double SampsonDistance(const Eigen::Matrix3d& essential, const Eigen::Vector2d& x1, const Eigen::Vector2d& x2);
+// E of cam2_from_cam1 = cam2_from_world * cam1_from_world⁻¹.
+Eigen::Matrix3d EssentialFromPoses(const Rigid3d& cam1_from_world, const Rigid3d& cam2_from_world);
+
+struct PairMatches {
+  int image1 = -1, image2 = -1;
+  std::vector<std::pair<int, int>> matches;  // keypoint indices
+};
+
+// The Sampson gate on the normalised plane: what prior pose errors (sigmas of the options,
+// RMS over three axes) and `pixel_noise` can explain for two frames.
+double EpipolarGate(const MatchingOptions& options, const Camera& camera, double prior_position_sigma,
+                    double prior_rotation_sigma_deg);
+
+// Matches one pair (rays must be filled: UndistortKeypoints).
+PairMatches MatchPair(const MatchingOptions& options, const Reconstruction& reconstruction, int image1, int image2,
+                      const cv::Mat& descriptors1, const cv::Mat& descriptors2, double epipolar_gate);
+
+// Union-find over matched keypoints; a track with two keypoints in one image is dropped.
+// Replaces reconstruction.points with untriangulated tracks. Returns the tracks dropped.
+int BuildTracks(const std::vector<PairMatches>& pairs, Reconstruction& reconstruction);
+
+}  // namespace mavis

@@ -1,0 +1,149 @@
+#include "recon/pose_refinement.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "core/error.h"
+
+namespace mavis {
+
+void PoseRefinementOptions::Check() const {
+  triangulation.Check();
+  bundle_adjustment.Check();
+  MAVIS_CHECK_INPUT(min_depth > 0, "refine.min_depth: {} must be positive", min_depth);
+  MAVIS_CHECK_INPUT(gate_shrink > 0 && gate_shrink < 1, "refine.gate_shrink: {} is not in (0, 1)", gate_shrink);
+  MAVIS_CHECK_INPUT(min_observations >= 3, "refine.min_observations: {} must be at least 3", min_observations);
+  MAVIS_CHECK_INPUT(tolerance_sigmas > 0, "refine.tolerance_sigmas: {} must be positive", tolerance_sigmas);
+}
+
+nlohmann::json PoseRefinementResult::ToJson() const {
+  nlohmann::json r = nlohmann::json::array();
+  for (const BundleAdjustmentSummary& s : rounds) r.push_back(s.ToJson());
+  return {{"rounds", r},
+          {"triangulation", triangulation.ToJson()},
+          {"reprojection", reprojection.ToJson()},
+          {"refined", refined},
+          {"unrefined", unrefined}};
+}
+
+double PriorPixelGate(const PoseRefinementOptions& o, const Camera& camera) {
+  const double f = std::max(camera.fx(), camera.fy());
+  const double rot = o.bundle_adjustment.prior_rotation_sigma_deg * M_PI / 180.0;
+  // Two frames' errors add up; 2.5 sigma covers nearly all of them.
+  return 2.5 * f * (rot + o.bundle_adjustment.prior_position_sigma / o.min_depth);
+}
+
+namespace {
+
+void Exclude(RefineImage& image, std::string reason) {
+  image.excluded = true;
+  image.refined = false;
+  image.unrefined_reason = std::move(reason);
+  image.cam_from_world = image.prior_cam_from_world;
+}
+
+// Excludes images with too little support; returns how many it excluded now.
+int ExcludeWeak(const PoseRefinementOptions& o, Reconstruction& rec) {
+  std::vector<int> count(rec.images.size(), 0);
+  for (const Point3D& p : rec.points) {
+    if (!p.triangulated) continue;
+    for (const TrackElement& e : p.inliers) ++count[e.image];
+  }
+  int excluded = 0;
+  for (std::size_t i = 0; i < rec.images.size(); ++i) {
+    RefineImage& im = rec.images[i];
+    if (im.excluded || count[i] >= o.min_observations) continue;
+    Exclude(im, im.keypoints.empty()
+                    ? std::string("no features")
+                    : fmt::format("{} triangulated observations, {} needed", count[i], o.min_observations));
+    ++excluded;
+  }
+  return excluded;
+}
+
+// Reverts images that moved from their prior by more than the tolerance.
+int RevertFarMoves(const PoseRefinementOptions& o, Reconstruction& rec) {
+  const double max_move = o.tolerance_sigmas * o.bundle_adjustment.prior_position_sigma;
+  const double max_turn = o.tolerance_sigmas * o.bundle_adjustment.prior_rotation_sigma_deg;
+  int reverted = 0;
+  for (RefineImage& im : rec.images) {
+    if (im.excluded) continue;
+    const double move = (im.cam_from_world.Inverse().translation - im.prior_cam_from_world.Inverse().translation).norm();
+    const double turn = RotationAngleDeg(im.cam_from_world.rotation, im.prior_cam_from_world.rotation);
+    if (move <= max_move && turn <= max_turn) continue;
+    Exclude(im, fmt::format("refinement moved it {:.3f} m / {:.2f} deg from its prior, beyond the tolerance "
+                            "{:.3f} m / {:.2f} deg",
+                            move, turn, max_move, max_turn));
+    ++reverted;
+  }
+  return reverted;
+}
+
+}  // namespace
+
+PoseRefinementResult RefinePoses(const PoseRefinementOptions& o, Reconstruction& rec) {
+  o.Check();
+  PoseRefinementResult result;
+  for (RefineImage& im : rec.images) {
+    im.cam_from_world = im.prior_cam_from_world;
+    im.excluded = false;
+    im.refined = false;
+    im.unrefined_reason.clear();
+    if (im.keypoints.empty()) Exclude(im, "no features");
+  }
+  UndistortKeypoints(rec);
+  if (rec.points.empty()) {
+    for (RefineImage& im : rec.images) {
+      if (!im.excluded) Exclude(im, "no feature tracks shared with other frames");
+    }
+    result.unrefined = static_cast<int>(rec.images.size());
+    return result;
+  }
+  const double final_gate = o.triangulation.max_reprojection_error;
+  double gate = std::max(final_gate, PriorPixelGate(o, rec.camera));
+  TriangulationOptions tri = o.triangulation;
+  // Gates shrink to the final one; two more rounds at the final gate settle the inlier set.
+  int final_rounds = 0;
+  std::vector<std::size_t> last_inliers;
+  for (int round = 0; final_rounds < 2 && round < 20; ++round) {
+    tri.max_reprojection_error = gate;
+    result.triangulation = TriangulatePoints(tri, rec);
+    ExcludeWeak(o, rec);
+    std::vector<std::size_t> inliers;
+    for (const Point3D& p : rec.points) inliers.push_back(p.triangulated ? p.inliers.size() : 0);
+    spdlog::info("refine round {}: gate {:.1f} px, {} of {} points triangulated", round, gate,
+                 result.triangulation.triangulated, result.triangulation.attempted);
+    if (inliers == last_inliers) {
+      // Same observations as the adjustment just made: it would not move.
+      gate = std::max(final_gate, gate * o.gate_shrink);
+      if (gate == final_gate) ++final_rounds;
+      continue;
+    }
+    last_inliers = std::move(inliers);
+    result.rounds.push_back(BundleAdjust(o.bundle_adjustment, rec));
+    if (!result.rounds.back().usable) {
+      spdlog::warn("bundle adjustment gave no usable solution: {}", result.rounds.back().report);
+      break;
+    }
+    const int reverted = RevertFarMoves(o, rec);
+    if (reverted > 0) spdlog::warn("{} frames moved beyond the prior tolerance and stay at their prior", reverted);
+    gate = std::max(final_gate, gate * o.gate_shrink);
+    if (gate == final_gate && reverted == 0) ++final_rounds;
+  }
+  FilterObservations(rec, final_gate);
+  ExcludeWeak(o, rec);
+  for (RefineImage& im : rec.images) {
+    if (!result.rounds.empty() && !result.rounds.back().usable && !im.excluded) {
+      Exclude(im, "bundle adjustment failed: " + result.rounds.back().report);
+    }
+    im.refined = !im.excluded;
+    im.refined ? ++result.refined : ++result.unrefined;
+  }
+  result.reprojection = ComputeReprojectionStats(rec);
+  return result;
+}
+
+}  // namespace mavis

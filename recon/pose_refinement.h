@@ -1,0 +1,40 @@
+// The retriangulate-and-filter loop around bundle adjustment, with the safety net that leaves
+// a frame at its prior when it has too little support or would move beyond the prior's tolerance.
+#pragma once
+
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "recon/bundle_adjustment.h"
+#include "recon/triangulation.h"
+
+namespace mavis {
+
+struct PoseRefinementOptions {
+  TriangulationOptions triangulation;  // its max_reprojection_error is the final filter
+  BundleAdjustmentOptions bundle_adjustment;
+  double min_depth = 0.5;        // m, nearest scene depth; scales the first, prior-driven error gate
+  double gate_shrink = 0.25;     // each round multiplies the error gate by this down to the final one
+  int min_observations = 20;     // inlier observations a frame needs to be refined
+  double tolerance_sigmas = 4.0; // a frame moving further from its prior than this many sigmas is reverted
+  void Check() const;
+};
+
+struct PoseRefinementResult {
+  std::vector<BundleAdjustmentSummary> rounds;
+  TriangulationStats triangulation;  // of the last retriangulation
+  ReprojectionStats reprojection;    // after the last round
+  int refined = 0;
+  int unrefined = 0;
+  nlohmann::json ToJson() const;
+};
+
+// First reprojection gate in pixels: what the prior pose errors can explain.
+double PriorPixelGate(const PoseRefinementOptions& options, const Camera& camera);
+
+// Refines every image of `reconstruction` from its prior (cam_from_world is reset to it);
+// images left at their prior get refined = false and a reason.
+PoseRefinementResult RefinePoses(const PoseRefinementOptions& options, Reconstruction& reconstruction);
+
+}  // namespace mavis

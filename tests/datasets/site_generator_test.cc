@@ -1,0 +1,196 @@
+#include "datasets/site_generator.h"
+
+#include <map>
+#include <set>
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+
+namespace mavis {
+namespace {
+
+// Geometry tests do not look at pixels: the smallest textures keep them fast.
+SiteOptions Options(const std::string& preset, int seed) {
+  SiteOptions o;
+  o.preset = preset;
+  o.seed = seed;
+  o.texture_size = 64;
+  return o;
+}
+
+std::map<Label, int> CountByClass(const Site& site) {
+  std::map<Label, int> n;
+  for (const SiteInstance& i : site.instances) ++n[i.label];
+  return n;
+}
+
+// Every face: valid indices, non-zero area, label equal to its instance's class.
+void ExpectConsistent(const Site& site) {
+  const SiteMesh& m = site.mesh;
+  ASSERT_EQ(m.uv.size(), m.vertices.size());
+  ASSERT_EQ(m.face_label.size(), m.faces.size());
+  ASSERT_EQ(m.face_instance.size(), m.faces.size());
+  ASSERT_EQ(m.face_material.size(), m.faces.size());
+  std::map<int, Label> label_of;
+  for (const SiteInstance& i : site.instances) {
+    EXPECT_TRUE(label_of.emplace(i.id, i.label).second) << "duplicate instance id " << i.id;
+    EXPECT_TRUE((i.bbox_min.array() <= i.bbox_max.array()).all()) << i.id;
+  }
+  std::set<int> seen;
+  for (std::size_t f = 0; f < m.faces.size(); ++f) {
+    for (int k = 0; k < 3; ++k) ASSERT_LT(static_cast<std::size_t>(m.faces[f][k]), m.vertices.size());
+    const Eigen::Vector3f a = m.vertices[m.faces[f][0]], b = m.vertices[m.faces[f][1]], c = m.vertices[m.faces[f][2]];
+    EXPECT_GT((b - a).cross(c - a).norm(), 1e-6f) << "zero-area face " << f;
+    ASSERT_LT(m.face_material[f], site.materials.size());
+    const int id = m.face_instance[f];
+    if (id < 0) {
+      EXPECT_EQ(m.face_label[f], static_cast<int>(Label::kOther)) << "face " << f << " has a label but no instance";
+      continue;
+    }
+    ASSERT_TRUE(label_of.count(id)) << "face " << f << " instance " << id;
+    EXPECT_EQ(m.face_label[f], static_cast<int>(label_of[id])) << "face " << f;
+    seen.insert(id);
+  }
+  EXPECT_EQ(seen.size(), label_of.size()) << "an instance has no faces";
+}
+
+// A closed surface with outward faces encloses positive volume (divergence theorem), and
+// each instance's part should too: sum of signed tetrahedra from the origin.
+double SignedVolume(const Site& site, int instance) {
+  double v = 0;
+  const SiteMesh& m = site.mesh;
+  for (std::size_t f = 0; f < m.faces.size(); ++f) {
+    if (m.face_instance[f] != instance) continue;
+    const Eigen::Vector3d a = m.vertices[m.faces[f][0]].cast<double>(), b = m.vertices[m.faces[f][1]].cast<double>(),
+                          c = m.vertices[m.faces[f][2]].cast<double>();
+    v += a.dot(b.cross(c)) / 6;
+  }
+  return v;
+}
+
+TEST(SiteGenerator, PaperHallIs80x50x7WithExactly27Columns) {
+  for (int seed = 1; seed <= 5; ++seed) {
+    SCOPED_TRACE(seed);
+    const Site site = GenerateSite(Options("paper", seed));
+    EXPECT_EQ(site.bounds_min, Eigen::Vector3d(0, 0, 0));
+    EXPECT_EQ(site.bounds_max, Eigen::Vector3d(80, 50, 7));
+    const auto n = CountByClass(site);
+    EXPECT_EQ(n.at(Label::kColumn), 27);
+    EXPECT_GE(n.at(Label::kWall), 12);
+    EXPECT_EQ(n.at(Label::kGround), 1);
+    EXPECT_EQ(n.at(Label::kRoof), 1);
+    int round = 0;
+    for (const SiteInstance& i : site.instances) {
+      if (i.label != Label::kColumn) continue;
+      round += i.round;
+      EXPECT_GE(std::min(i.size.x(), i.size.y()), 0.4 - 1e-9);
+      EXPECT_LE(std::max(i.size.x(), i.size.y()), 0.8 + 1e-9);
+      EXPECT_NEAR(i.bbox_min.z(), 0, 1e-5);
+      EXPECT_NEAR(i.bbox_max.z(), 7, 1e-5);
+      EXPECT_GT(SignedVolume(site, i.id), 0) << "column " << i.id << " faces inwards";
+    }
+    EXPECT_GT(round, 3);
+    EXPECT_LT(round, 24);
+    ExpectConsistent(site);
+    EXPECT_LT(site.mesh.faces.size(), 60000u);
+  }
+}
+
+TEST(SiteGenerator, PaperInnerWallFacesLieOnTheBounds) {
+  const Site site = GenerateSite(Options("paper", 3));
+  // The outer walls' faces towards the hall sit exactly on x = 0, x = 80, y = 0, y = 50.
+  std::set<int> planes;
+  const SiteMesh& m = site.mesh;
+  for (std::size_t f = 0; f < m.faces.size(); ++f) {
+    if (m.face_label[f] != static_cast<int>(Label::kWall)) continue;
+    const Eigen::Vector3f a = m.vertices[m.faces[f][0]], b = m.vertices[m.faces[f][1]], c = m.vertices[m.faces[f][2]];
+    const Eigen::Vector3f n = (b - a).cross(c - a).normalized();
+    if (a.x() == 0 && b.x() == 0 && n.x() > 0.99f) planes.insert(0);
+    if (a.x() == 80 && b.x() == 80 && n.x() < -0.99f) planes.insert(1);
+    if (a.y() == 0 && b.y() == 0 && n.y() > 0.99f) planes.insert(2);
+    if (a.y() == 50 && b.y() == 50 && n.y() < -0.99f) planes.insert(3);
+  }
+  EXPECT_EQ(planes.size(), 4u);
+}
+
+TEST(SiteGenerator, PaperHasAPilasterTouchingAWall) {
+  const Site site = GenerateSite(Options("paper", 2));
+  bool found = false;
+  for (const SiteInstance& c : site.instances) {
+    if (c.label != Label::kColumn) continue;
+    found = found || std::abs(c.bbox_max.x() - 80) < 1e-4 || std::abs(c.bbox_min.x()) < 1e-4 ||
+            std::abs(c.bbox_max.y() - 50) < 1e-4 || std::abs(c.bbox_min.y()) < 1e-4;
+  }
+  EXPECT_TRUE(found);
+}
+
+TEST(SiteGenerator, WallsHaveSeveralOrientations) {
+  const Site site = GenerateSite(Options("paper", 1));
+  std::set<long> normals;
+  for (const SiteInstance& w : site.instances) {
+    if (w.label == Label::kWall) normals.insert(std::lround(std::atan2(w.normal.y(), w.normal.x()) * 180 / M_PI));
+  }
+  EXPECT_GE(normals.size(), 5u);  // four axis directions plus the angled wall
+}
+
+TEST(SiteGenerator, SameSeedSameSiteOtherSeedSameCharacter) {
+  const Site a = GenerateSite(Options("paper", 7)), b = GenerateSite(Options("paper", 7));
+  ASSERT_EQ(a.mesh.vertices.size(), b.mesh.vertices.size());
+  ASSERT_EQ(a.mesh.faces.size(), b.mesh.faces.size());
+  EXPECT_EQ(a.mesh.vertices, b.mesh.vertices);
+  EXPECT_EQ(a.mesh.uv, b.mesh.uv);
+  EXPECT_EQ(a.mesh.faces, b.mesh.faces);
+  EXPECT_EQ(a.mesh.face_instance, b.mesh.face_instance);
+  for (std::size_t i = 0; i < a.materials.size(); ++i) {
+    EXPECT_EQ(cv::norm(a.materials[i].texture, b.materials[i].texture, cv::NORM_INF), 0) << a.materials[i].name;
+  }
+  const Site c = GenerateSite(Options("paper", 8));
+  EXPECT_EQ(CountByClass(a), CountByClass(c));
+  double moved = 0;
+  for (std::size_t i = 0; i < a.instances.size(); ++i) {
+    ASSERT_EQ(a.instances[i].id, c.instances[i].id);
+    moved += (a.instances[i].centre - c.instances[i].centre).norm();
+  }
+  EXPECT_GT(moved, 1.0);
+}
+
+TEST(SiteGenerator, SmallAndTunnelPresets) {
+  const Site small = GenerateSite(Options("small", 1));
+  EXPECT_EQ(small.bounds_max, Eigen::Vector3d(16, 12, 4));
+  EXPECT_EQ(CountByClass(small).at(Label::kColumn), 4);
+  EXPECT_EQ(CountByClass(small).at(Label::kWall), 6);  // 4 outer + 2 interior
+  ExpectConsistent(small);
+  const Site tunnel = GenerateSite(Options("tunnel", 1));
+  EXPECT_EQ(tunnel.bounds_max, Eigen::Vector3d(100, 6, 3.5));
+  EXPECT_EQ(CountByClass(tunnel).at(Label::kColumn), 4);
+  ExpectConsistent(tunnel);
+}
+
+TEST(SiteGenerator, TexturePoorWallsAreWhite) {
+  SiteOptions o = Options("small", 1);
+  o.texture_poor_walls = true;
+  const Site site = GenerateSite(o);
+  for (std::size_t f = 0; f < site.mesh.faces.size(); ++f) {
+    if (site.mesh.face_label[f] == static_cast<int>(Label::kWall)) {
+      EXPECT_EQ(site.materials[site.mesh.face_material[f]].name, "white_wall");
+    }
+  }
+}
+
+TEST(SiteGenerator, BadOptionsNameTheField) {
+  SiteOptions o;
+  o.preset = "castle";
+  EXPECT_THROW(GenerateSite(o), InputError);
+  o = SiteOptions();
+  o.texture_size = 100;
+  try {
+    o.Check();
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("texture_size"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace mavis

@@ -1,0 +1,5 @@
+# End-to-end tests run the built `mavis` binary.
+mavis_test(cli_test SOURCES cli_test.cc DEPS mavis_core)
+add_dependencies(cli_test mavis_cli)
+mavis_test(demo_test SOURCES demo_test.cc DEPS mavis_core LABELS slow TIMEOUT 1800)
+add_dependencies(demo_test mavis_cli)

@@ -1,0 +1,46 @@
+// `mavis demo` twice: the first run does everything, the second finds every stage cached and
+// `mavis status` then lists every stage as cached.
+#include <chrono>
+#include <filesystem>
+
+#include <gtest/gtest.h>
+
+#include "tests/e2e/run_command.h"
+
+namespace mavis {
+namespace {
+namespace fs = std::filesystem;
+using test::RunMavis;
+
+double Seconds(const std::chrono::steady_clock::time_point& t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+TEST(Demo, SecondRunIsAllCached) {
+  const fs::path work = fs::temp_directory_path() / "mavis_demo_test";
+  fs::remove_all(work);
+  auto t0 = std::chrono::steady_clock::now();
+  const auto first = RunMavis("--quiet demo --work " + work.string());
+  const double first_s = Seconds(t0);
+  ASSERT_EQ(first.exit_code, 0) << first.err;
+  EXPECT_NE(first.out.find("report: "), std::string::npos) << first.out;
+  EXPECT_TRUE(fs::exists(work / "report"));
+
+  t0 = std::chrono::steady_clock::now();
+  const auto second = RunMavis("demo --work " + work.string());
+  const double second_s = Seconds(t0);
+  ASSERT_EQ(second.exit_code, 0) << second.err;
+  EXPECT_NE(second.out.find(" 0 run)"), std::string::npos) << second.out;
+  // Timings are recorded, not asserted: benchmarks/pipeline/demo_cache.sh measures the ratio.
+  RecordProperty("first_seconds", std::to_string(first_s));
+  RecordProperty("second_seconds", std::to_string(second_s));
+
+  const auto status = RunMavis("status --work " + work.string());
+  ASSERT_EQ(status.exit_code, 0) << status.err;
+  EXPECT_EQ(status.out.find("missing"), std::string::npos) << status.out;
+  EXPECT_EQ(status.out.find("stale"), std::string::npos) << status.out;
+  EXPECT_NE(status.out.find("splat/"), std::string::npos) << status.out;
+}
+
+}  // namespace
+}  // namespace mavis

@@ -1,0 +1,104 @@
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "flight/planning/exploration.h"
+
+namespace mavis {
+namespace {
+
+// A 10 x 10 x 4 m room with one 0.8 m square column at its centre.
+VoxelMap Room() {
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i <= 100; ++i)
+    for (int j = 0; j <= 100; ++j) {
+      pts.emplace_back(-5 + 0.1 * i, -5 + 0.1 * j, 0.0);
+      pts.emplace_back(-5 + 0.1 * i, -5 + 0.1 * j, 4.0);
+    }
+  for (int i = 0; i <= 100; ++i)
+    for (int k = 0; k <= 40; ++k) {
+      const double s = -5 + 0.1 * i, z = 0.1 * k;
+      pts.emplace_back(s, -5, z), pts.emplace_back(s, 5, z), pts.emplace_back(-5, s, z), pts.emplace_back(5, s, z);
+    }
+  for (int i = 0; i <= 8; ++i)
+    for (int k = 0; k <= 40; ++k) {
+      const double s = -0.4 + 0.1 * i, z = 0.1 * k;
+      pts.emplace_back(s, -0.4, z), pts.emplace_back(s, 0.4, z), pts.emplace_back(-0.4, s, z), pts.emplace_back(0.4, s, z);
+    }
+  return BuildWorldModel(pts, 0.1, 0.0);
+}
+
+// A LiDAR in the room: rays on a sphere, marched against the true occupancy.
+std::vector<Eigen::Vector3d> Scan(const VoxelMap& truth, const Eigen::Vector3d& origin) {
+  std::vector<Eigen::Vector3d> returns;
+  for (int e = -8; e <= 8; ++e)
+    for (int a = 0; a < 72; ++a) {
+      const double el = e * M_PI / 18, az = a * 2 * M_PI / 72;
+      const Eigen::Vector3d d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el));
+      for (double r = 0.1; r < 20; r += 0.05)
+        if (truth.Get(Eigen::Vector3d(origin + r * d)) == VoxelState::kOccupied) {
+          returns.push_back(origin + r * d);
+          break;
+        }
+    }
+  return returns;
+}
+
+TEST(Exploration, RateRisesAboveTauAfterVisitingTheGoals) {
+  const VoxelMap truth = Room();
+  SiteInstance column;
+  column.id = 101;
+  column.label = Label::kColumn;
+  column.size = Eigen::Vector3d(0.8, 0.8, 4.0);
+  ExplorationOptions options;
+  const double d = 1.5, h_min = 0.8, h_max = 3.2;
+  const Eigen::AlignedBox3d region = ExplorationRegion(column, d, h_min, h_max, options);
+  VoxelMap task(0.1);
+  EXPECT_EQ(ExplorationRate(task, region), 0.0);
+  double alpha = 0.0;
+  int attempt = 0;
+  for (; attempt < 3 && alpha < options.tau; ++attempt) {
+    const auto goals = ExplorationGoals(column, d, h_min, h_max, attempt, options);
+    ASSERT_EQ(goals.size(), 4u);
+    for (const auto& g : goals) {
+      EXPECT_NEAR((g.head<2>() - column.centre.head<2>()).norm(), 0.4 * std::sqrt(2.0) + d, 1e-9);
+      EXPECT_GE(g.z(), h_min);
+      EXPECT_LE(g.z(), h_max);
+      UpdateTaskMap(&task, g, Scan(truth, g), options);
+    }
+    alpha = ExplorationRate(task, region);
+  }
+  EXPECT_GE(alpha, options.tau) << "after " << attempt << " attempts";
+}
+
+TEST(Exploration, WallGoalsLieOnTheFreeSide) {
+  SiteInstance wall;
+  wall.id = 201;
+  wall.label = Label::kWall;
+  wall.centre = Eigen::Vector3d(0, 4, 2);
+  wall.normal = Eigen::Vector3d(0, -1, 0);
+  wall.size = Eigen::Vector3d(6, 0.2, 4);
+  ExplorationOptions options;
+  for (int attempt = 0; attempt < 3; ++attempt)
+    for (const auto& g : ExplorationGoals(wall, 1.5, 0.8, 3.2, attempt, options)) EXPECT_LT(g.y(), 4 - 0.1 - 1.5);
+  const Eigen::AlignedBox3d region = ExplorationRegion(wall, 1.5, 0.8, 3.2, options);
+  EXPECT_NEAR(region.max().y(), 3.9, 1e-9);
+  EXPECT_NEAR(region.min().y(), 3.9 - 1.5 - options.margin, 1e-9);
+}
+
+TEST(Exploration, CheckAndReplanDetoursAroundANewObstacle) {
+  ScanPath path;
+  for (int i = 0; i <= 10; ++i) path.waypoints.push_back({Eigen::Vector3d(0.5 * i, 0, 1.5), 0.0});
+  std::vector<Eigen::Vector3d> pts;
+  for (int j = -3; j <= 3; ++j)
+    for (int k = -3; k <= 3; ++k) pts.emplace_back(2.25, 0.1 * j, 1.5 + 0.1 * k);
+  const VoxelMap map = BuildWorldModel(pts, 0.1, 0.3);
+  AStar astar;
+  ASSERT_TRUE(CheckAndReplan(map, &path, &astar));
+  for (std::size_t i = 1; i < path.waypoints.size(); ++i)
+    EXPECT_FALSE(map.SegmentBlocked(path.waypoints[i - 1].position, path.waypoints[i].position));
+  EXPECT_LT((path.waypoints.back().position - Eigen::Vector3d(5, 0, 1.5)).norm(), 1e-9);
+}
+
+}  // namespace
+}  // namespace mavis

@@ -1,0 +1,151 @@
+#include <cmath>
+#include <filesystem>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/parallel.h"
+#include "datasets/capture_log.h"
+#include "quality/synthetic.h"
+#include "quality/triage.h"
+
+namespace mavis {
+namespace {
+
+// A panning flight over one textured scene: frames are crops moving along x, blurred with a
+// 1-D motion kernel of known length and random direction (seeded), plus sensor noise.
+// Blur lengths keep a ±0.5 px guard band around the 3 px decision boundary.
+struct Flight {
+  std::vector<cv::Mat> frames;
+  std::vector<double> blur_px;
+};
+
+Flight MakeFlight(int n, std::uint64_t seed) {
+  constexpr int kW = 640, kH = 480, kMargin = 24, kStep = 12;
+  const cv::Mat scene = SyntheticTexture(kW + 2 * kMargin + kStep * n, kH + 2 * kMargin + 40, seed);
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  Flight f;
+  f.frames.resize(n);
+  f.blur_px.resize(n);
+  std::vector<double> angle(n), noise_seed(n);
+  for (int i = 0; i < n; ++i) {
+    f.blur_px[i] = u(rng) < 0.3 ? 3.5 + 11.5 * u(rng) : 2.5 * u(rng);
+    angle[i] = 180 * u(rng);
+  }
+  ParallelFor(n, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const int y = static_cast<int>(20 + 20 * std::sin(0.1 * i));
+      const cv::Mat crop = scene(cv::Rect(kStep * static_cast<int>(i), y, kW + 2 * kMargin, kH + 2 * kMargin));
+      const cv::Mat blurred = MotionBlur(crop, f.blur_px[i], angle[i])(cv::Rect(kMargin, kMargin, kW, kH));
+      cv::Mat noise(kH, kW, CV_32FC3), frame;
+      cv::theRNG().state = seed * 1000 + i;
+      cv::randn(noise, 0, 2.0);
+      blurred.convertTo(frame, CV_32FC3);
+      frame += noise;
+      frame.convertTo(f.frames[i], CV_8UC3);
+    }
+  });
+  return f;
+}
+
+NiqeModel SyntheticModel() {
+  std::vector<cv::Mat> train;
+  for (int i = 0; i < 12; ++i) train.push_back(SyntheticTexture(640, 480, 500 + i));
+  return FitNiqeModel(train);
+}
+
+struct Score {
+  double precision, recall;
+};
+
+Score Evaluate(const std::vector<FrameQuality>& r, const std::vector<double>& blur, const TriageOptions& o) {
+  const nlohmann::json m = TriageMetrics(r, blur, o);
+  return {m["ground_truth"]["precision"].get<double>(), m["ground_truth"]["recall"].get<double>()};
+}
+
+TEST(Triage, CatchesMotionBlurBetterThanNiqeAlone) {
+  const Flight flight = MakeFlight(150, 42);
+  const NiqeModel model = SyntheticModel();
+  TriageOptions options;
+  std::vector<FrameMeasures> measures(flight.frames.size());
+  std::vector<int> ids;
+  for (std::size_t i = 0; i < flight.frames.size(); ++i) {
+    measures[i] = MeasureFrame(flight.frames[i], options, model);
+    ids.push_back(static_cast<int>(i));
+  }
+  const std::vector<FrameQuality> combined = DecideTriage(ids, measures, options);
+  const Score c = Evaluate(combined, flight.blur_px, options);
+  TriageOptions niqe_only = options;
+  niqe_only.policy = "niqe";
+  const Score q = Evaluate(DecideTriage(ids, measures, niqe_only), flight.blur_px, niqe_only);
+  std::printf("combined: precision %.3f recall %.3f; niqe-only: precision %.3f recall %.3f\n", c.precision, c.recall,
+              q.precision, q.recall);
+  EXPECT_GE(c.recall, 0.95);
+  EXPECT_GE(c.precision, 0.95);
+  const double f_combined = 2 * c.precision * c.recall / (c.precision + c.recall);
+  const double f_niqe = q.precision + q.recall > 0 ? 2 * q.precision * q.recall / (q.precision + q.recall) : 0;
+  EXPECT_GT(f_combined, f_niqe + 0.1);
+  for (const FrameQuality& r : combined) EXPECT_EQ(r.keep, r.reason.empty()) << r.frame;
+}
+
+TEST(Triage, OptionsAreChecked) {
+  TriageOptions o;
+  o.policy = "fancy";
+  EXPECT_THROW(o.Check(), InputError);
+  o = {};
+  o.relative_threshold = 0;
+  EXPECT_THROW(o.Check(), InputError);
+  o = {};
+  o.s_dis = 1.5;
+  EXPECT_THROW(o.Check(), InputError);
+}
+
+TEST(Triage, RunsOnACaptureLog) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("mavis_triage_test_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  const Flight flight = MakeFlight(30, 9);
+  {
+    CaptureLogWriter writer(dir / "log");
+    for (int i = 0; i < 30; ++i) {
+      CaptureFrame f;
+      f.id = 100 + i;
+      f.timestamp = 0.1 * i;
+      f.exposure = 0.01;
+      f.blur_px = flight.blur_px[i];
+      writer.AddFrame(f, flight.frames[i]);
+    }
+    CaptureLog meta;
+    meta.camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+    meta.source = "simulator";
+    writer.Finish(meta);
+  }
+  const std::filesystem::path model_path = dir / "model.yml";
+  SaveNiqeModel(model_path, SyntheticModel());
+  TriageOptions options;
+  options.model = model_path.string();
+  const nlohmann::json m = RunTriage(options, dir / "log", dir / "out");
+  EXPECT_EQ(m["frames"], 30);
+  EXPECT_EQ(m["kept"].get<int>() + m["dropped"].get<int>(), 30);
+  ASSERT_TRUE(m.contains("ground_truth"));
+  EXPECT_GE(m["ground_truth"]["recall"].get<double>(), 0.9);
+  for (const char* f : {"quality.csv", "keep.txt", "quality.svg", "metrics.json"}) {
+    EXPECT_TRUE(std::filesystem::is_regular_file(dir / "out" / f)) << f;
+  }
+  const std::string keep = ReadTextFile(dir / "out" / "keep.txt");
+  const std::string csv = ReadTextFile(dir / "out" / "quality.csv");
+  EXPECT_EQ(csv.substr(0, csv.find('\n')), "frame,niqe,niqe_norm,sharpness,relative_sharpness,keep,reason");
+  EXPECT_EQ(static_cast<int>(std::count(keep.begin(), keep.end(), '\n')), m["kept"].get<int>());
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace mavis

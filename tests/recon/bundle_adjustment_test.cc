@@ -1,0 +1,124 @@
+#include <gtest/gtest.h>
+
+#include <algorithm>
+
+
+#include "recon/cost_functions.h"
+#include "recon/pose_refinement.h"
+#include "recon/synthetic.h"
+
+namespace mavis {
+namespace {
+
+struct PoseErrors {
+  double median_m, p95_m, median_deg, p95_deg;
+};
+
+double Percentile(std::vector<double> v, double q) {
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * v.size()))];
+}
+
+PoseErrors Errors(const Reconstruction& rec, const std::vector<Rigid3d>& truth, bool only_refined) {
+  std::vector<double> m, d;
+  for (std::size_t i = 0; i < rec.images.size(); ++i) {
+    if (only_refined && !rec.images[i].refined) continue;
+    m.push_back((rec.Centre(static_cast<int>(i)) - truth[i].Inverse().translation).norm());
+    d.push_back(RotationAngleDeg(rec.images[i].cam_from_world.rotation, truth[i].rotation));
+  }
+  return {Percentile(m, 0.5), Percentile(m, 0.95), Percentile(d, 0.5), Percentile(d, 0.95)};
+}
+
+// Analytic (autodiff) Jacobians against central differences in the ambient parameters.
+void ExpectJacobiansMatch(const ceres::CostFunction& cost, std::vector<std::vector<double>> params) {
+  const int n_res = cost.num_residuals();
+  const std::vector<int32_t>& sizes = cost.parameter_block_sizes();
+  std::vector<const double*> ptrs;
+  for (auto& p : params) ptrs.push_back(p.data());
+  std::vector<std::vector<double>> jac(params.size());
+  std::vector<double*> jptrs;
+  for (std::size_t b = 0; b < params.size(); ++b) {
+    jac[b].resize(n_res * sizes[b]);
+    jptrs.push_back(jac[b].data());
+  }
+  std::vector<double> r(n_res), rp(n_res), rm(n_res);
+  ASSERT_TRUE(cost.Evaluate(ptrs.data(), r.data(), jptrs.data()));
+  for (std::size_t b = 0; b < params.size(); ++b) {
+    for (int k = 0; k < sizes[b]; ++k) {
+      const double h = 1e-6 * std::max(1.0, std::abs(params[b][k]));
+      const double saved = params[b][k];
+      params[b][k] = saved + h;
+      ASSERT_TRUE(cost.Evaluate(ptrs.data(), rp.data(), nullptr));
+      params[b][k] = saved - h;
+      ASSERT_TRUE(cost.Evaluate(ptrs.data(), rm.data(), nullptr));
+      params[b][k] = saved;
+      for (int i = 0; i < n_res; ++i) {
+        const double numeric = (rp[i] - rm[i]) / (2 * h);
+        const double analytic = jac[b][i * sizes[b] + k];
+        EXPECT_NEAR(analytic, numeric, 1e-5 * std::max(1.0, std::abs(numeric)))
+            << "block " << b << " parameter " << k << " residual " << i;
+      }
+    }
+  }
+}
+
+TEST(BundleAdjustmentCosts, JacobiansMatchFiniteDifferences) {
+  const Camera camera = Camera::OpenCV(640, 480, 480, 470, 321, 238, -0.12, 0.03, 4e-4, -3e-4, 0.002);
+  std::vector<double> intr{camera.fx(), camera.fy(), camera.cx(), camera.cy()};
+  for (double d : camera.distortion()) intr.push_back(d);
+  const Eigen::Quaterniond rot(Eigen::AngleAxisd(0.3, Eigen::Vector3d(0.2, 1.0, -0.4).normalized()));
+  const std::vector<double> pose{rot.w(), rot.x(), rot.y(), rot.z(), 0.2, -0.1, 2.5};
+  const std::vector<double> x{0.3, 0.4, 0.5};
+
+  std::unique_ptr<ceres::CostFunction> reprojection(ReprojectionCost::Create(300.0, 200.0, false));
+  ExpectJacobiansMatch(*reprojection, {pose, x, intr});
+  std::unique_ptr<ceres::CostFunction> single(ReprojectionCost::Create(300.0, 200.0, true));
+  ExpectJacobiansMatch(*single, {pose, x, intr});
+
+  const Eigen::Quaterniond prior_rot(Eigen::AngleAxisd(0.28, Eigen::Vector3d(0.25, 1.0, -0.35).normalized()));
+  const double prior_q[4] = {prior_rot.w(), prior_rot.x(), prior_rot.y(), prior_rot.z()};
+  const double centre[3] = {1.0, 2.0, 3.0};
+  std::unique_ptr<ceres::CostFunction> prior(PosePriorCost::Create(prior_q, centre, 0.01, 0.03));
+  ExpectJacobiansMatch(*prior, {pose});
+}
+
+TEST(BundleAdjustment, RecoversPosesFromFiveCentimetreOneDegreePriors) {
+  SyntheticSceneOptions o;
+  // Scale and gauge come only from the priors: with 240 frames their average pins the global
+  // rotation to a few hundredths of a degree (with ~100 frames it alone would be ~0.1°).
+  o.rings = 5;
+  o.cameras_per_ring = 48;
+  o.num_points = 1000;
+  o.num_floor_points = 1000;
+  SyntheticScene scene = MakeSyntheticScene(o);
+  Reconstruction& rec = scene.reconstruction;
+  const PoseErrors before = Errors(rec, scene.true_cam_from_world, false);
+
+  PoseRefinementOptions options;
+  const PoseRefinementResult result = RefinePoses(options, rec);
+  const PoseErrors after = Errors(rec, scene.true_cam_from_world, false);
+  std::printf("prior    median %.4f m %.3f deg, p95 %.4f m %.3f deg\n", before.median_m, before.median_deg,
+              before.p95_m, before.p95_deg);
+  std::printf("refined  median %.4f m %.3f deg, p95 %.4f m %.3f deg; reprojection mean %.3f px\n", after.median_m,
+              after.median_deg, after.p95_m, after.p95_deg, result.reprojection.mean);
+  {
+    // Diagnostic: the common rotation offset (the gauge the priors fix) and the errors without it.
+    Eigen::Vector4d acc = Eigen::Vector4d::Zero();
+    for (std::size_t i = 0; i < rec.images.size(); ++i) {
+      Eigen::Quaterniond d = scene.true_cam_from_world[i].rotation.conjugate() * rec.images[i].cam_from_world.rotation;
+      if (d.w() < 0) d.coeffs() *= -1;
+      acc += d.coeffs();
+    }
+    Eigen::Quaterniond mean(acc.normalized());
+    std::printf("common rotation offset %.4f deg\n", RotationAngleDeg(mean, Eigen::Quaterniond::Identity()));
+  }
+  EXPECT_EQ(result.unrefined, 0);
+  EXPECT_LT(after.median_m, 0.01);
+  EXPECT_LT(after.median_deg, 0.1);
+  EXPECT_LT(after.p95_m, 0.03);
+  EXPECT_LT(after.p95_deg, 0.3);
+  EXPECT_LT(result.reprojection.mean, 0.5);
+}
+
+}  // namespace
+}  // namespace mavis

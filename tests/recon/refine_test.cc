@@ -1,0 +1,146 @@
+// The refine stage end to end on a small rendered capture log (synthetic column, no renderer).
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "datasets/capture_log.h"
+#include "datasets/colmap.h"
+#include "datasets/tum.h"
+#include "recon/refine.h"
+#include "recon/synthetic.h"
+
+namespace mavis {
+namespace {
+
+namespace fs = std::filesystem;
+
+SyntheticSceneOptions SceneOptions() {
+  SyntheticSceneOptions o;
+  o.camera = Camera::OpenCV(480, 360, 360, 360, 239.5, 179.5, -0.1, 0.02, 3e-4, -2e-4);
+  o.rings = 2;
+  o.cameras_per_ring = 18;
+  o.ring_bottom = 1.0;
+  o.ring_spacing = 1.0;
+  o.num_points = 0;
+  o.num_floor_points = 0;
+  o.seed = 3;
+  return o;
+}
+
+class RefineStage : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = fs::temp_directory_path() / fmt::format("mavis_refine_test_{}", ::getpid());
+    fs::create_directories(root_);
+    const SyntheticSceneOptions o = SceneOptions();
+    const SyntheticScene scene = MakeSyntheticScene(o);
+    CaptureLogWriter writer(root_ / "log");
+    for (std::size_t i = 0; i < scene.true_cam_from_world.size(); ++i) {
+      CaptureFrame frame;
+      frame.id = static_cast<int>(i);
+      frame.timestamp = 0.1 * static_cast<double>(i);
+      frame.world_from_cam = scene.reconstruction.images[i].prior_cam_from_world.Inverse();
+      frame.world_from_cam_gt = scene.true_cam_from_world[i].Inverse();
+      // Frame 5 is blank: no features.
+      cv::Mat grey = i == 5 ? cv::Mat(o.camera.height, o.camera.width, CV_8U, cv::Scalar(90))
+                            : RenderSyntheticColumn(o, scene.true_cam_from_world[i]);
+      cv::Mat bgr;
+      cv::cvtColor(grey, bgr, cv::COLOR_GRAY2BGR);
+      writer.AddFrame(frame, bgr);
+    }
+    CaptureLog meta;
+    meta.camera = o.camera;
+    meta.source = "simulator";
+    writer.Finish(meta);
+    const nlohmann::json instances = {
+        {"instances",
+         {{{"id", 7}, {"class", "column"}, {"round", true}, {"centre", {0, 0, 0}}, {"normal", {1, 0, 0}},
+           {"yaw", 0.0}, {"size", {0.8, 0.8, 3.2}}, {"bbox_min", {-0.4, -0.4, 0.0}}, {"bbox_max", {0.4, 0.4, 3.2}}}}}};
+    WriteFileAtomic(root_ / "instances.json", instances.dump());
+  }
+  static void TearDownTestSuite() { fs::remove_all(root_); }
+
+  static RefineOptions Options() {
+    RefineOptions o;
+    o.matching.scene_depth = 2.8;
+    return o;
+  }
+
+  static fs::path root_;
+};
+fs::path RefineStage::root_;
+
+TEST_F(RefineStage, RefinesRenderedCaptureAndWritesOutputs) {
+  const fs::path instances = root_ / "instances.json";
+  const nlohmann::json m = RunRefine(Options(), root_ / "log", nullptr, &instances, root_ / "out");
+  std::printf("%s\n", m["accuracy"].dump().c_str());
+  std::printf("reprojection %s, refined %d\n", m["reprojection"].dump().c_str(), m["refined"].get<int>());
+  const nlohmann::json& prior = m["accuracy"]["prior"];
+  const nlohmann::json& refined = m["accuracy"]["refined"];
+  EXPECT_LT(refined["median_m"].get<double>(), 0.01);
+  EXPECT_LT(refined["median_deg"].get<double>(), 0.3 * prior["median_deg"].get<double>());
+  EXPECT_LT(m["reprojection"]["mean_px"].get<double>(), 0.5);
+  // The blank frame is reported and left at its prior; the others are refined.
+  ASSERT_EQ(m["unrefined"].size(), 1u);
+  EXPECT_EQ(m["unrefined"][0]["frame"], 5);
+  EXPECT_EQ(m["unrefined"][0]["reason"], "no features");
+  EXPECT_EQ(m["refined"], 35);
+
+  const std::vector<TimedPose> poses = ReadTum(root_ / "out" / "poses.tum");
+  EXPECT_EQ(poses.size(), 36u);
+  const ColmapModel model = ReadColmapText(root_ / "out" / "sparse");
+  EXPECT_EQ(model.images.size(), 36u);
+  EXPECT_GT(model.points.size(), 100u);
+  const nlohmann::json views = nlohmann::json::parse(ReadTextFile(root_ / "out" / "views" / "7.json"));
+  EXPECT_GT(views["train"].size(), 20u);
+  EXPECT_GE(views["test"].size(), 3u);
+  EXPECT_TRUE(fs::is_regular_file(root_ / "out" / "points" / "7.ply"));
+}
+
+TEST_F(RefineStage, KeepListFailureCases) {
+  // Everything dropped by triage: a clear input error and no output folder.
+  WriteFileAtomic(root_ / "none.txt", "# nothing kept\n");
+  const fs::path none = root_ / "none.txt";
+  try {
+    RunRefine(Options(), root_ / "log", &none, nullptr, root_ / "out_none");
+    FAIL() << "expected InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("all 36 frames"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(root_ / "out_none"));
+
+  // Two frames only: refined from their priors or left there with a reason, never worse.
+  WriteFileAtomic(root_ / "two.txt", "0\n1\n");
+  const fs::path two = root_ / "two.txt";
+  const nlohmann::json m = RunRefine(Options(), root_ / "log", &two, nullptr, root_ / "out_two");
+  EXPECT_EQ(m["kept_by_triage"], 2);
+  EXPECT_EQ(m["dropped_by_triage"].size(), 34u);
+  const double tolerance_m = 4 * 0.05;
+  EXPECT_LT(m["accuracy"]["refined"]["p95_m"].get<double>(), m["accuracy"]["prior"]["p95_m"].get<double>() + tolerance_m);
+}
+
+TEST_F(RefineStage, FarOffPriorIsLeftAloneAndTheRestRefines) {
+  // Copy the log with frame 10's prior moved 1 m and turned 10 degrees.
+  const fs::path log = root_ / "log_far";
+  fs::remove_all(log);
+  fs::copy(root_ / "log", log, fs::copy_options::recursive);
+  std::vector<TimedPose> poses = ReadTum(log / "poses.tum");
+  poses[10].pose.translation += Eigen::Vector3d(0.6, -0.8, 0.0);
+  poses[10].pose.rotation = poses[10].pose.rotation * Eigen::Quaterniond(Eigen::AngleAxisd(0.17, Eigen::Vector3d::UnitY()));
+  WriteTum(log / "poses.tum", poses);
+  const nlohmann::json m = RunRefine(Options(), log, nullptr, nullptr, root_ / "out_far");
+  bool reported = false;
+  for (const auto& u : m["unrefined"]) reported |= u["frame"] == 10;
+  EXPECT_TRUE(reported) << m["unrefined"].dump();
+  EXPECT_LT(m["accuracy"]["refined"]["median_m"].get<double>(), 0.01);
+  const std::vector<TimedPose> refined = ReadTum(root_ / "out_far" / "poses.tum");
+  EXPECT_LT((refined[10].pose.translation - poses[10].pose.translation).norm(), 4 * 0.05);
+}
+
+}  // namespace
+}  // namespace mavis
