@@ -137,7 +137,8 @@ void Setup(CLI::App& app) {
                      "Ground truth for metrics: blur_px above this should be dropped (default 3)");
   triage->callback([to, log_dir, out_dir] {
     RequireExisting(*log_dir, "--log");
-    const std::filesystem::path out = out_dir->empty() ? std::filesystem::path(*log_dir) / "triage" : *out_dir;
+    const std::filesystem::path out =
+        out_dir->empty() ? std::filesystem::path(*log_dir) / "triage" : std::filesystem::path(*out_dir);
     const nlohmann::json m = RunTriage(*to, *log_dir, out);
     std::printf("%s\n", m.dump(2).c_str());
   });

@@ -24,7 +24,7 @@ class RenderContextError : public std::runtime_error {
 
 struct RenderOptions {
   int msaa_samples = 4;          // anti-aliasing samples per pixel (clamped to what GL supports)
-  double render_scale = 1.25;    // undistorted render pixels per output pixel at the centre
+  double render_scale = 1.0;     // undistorted render pixels per output pixel at the centre
   double near = 0.05;            // clip planes, m
   double far = 200.0;
   double ambient = 0.18;         // share of the albedo lit without any lamp

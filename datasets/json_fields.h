@@ -22,6 +22,8 @@ Json ReadJsonFile(const std::filesystem::path& path) {
     return Json::parse(text);
   } catch (const nlohmann::json::parse_error& e) {
     ThrowInput("{}: not valid JSON at byte {} ({})", path.string(), e.byte, e.what());
+  } catch (const nlohmann::json::exception& e) {  // e.g. a number out of range
+    ThrowInput("{}: not valid JSON ({})", path.string(), e.what());
   }
 }
 

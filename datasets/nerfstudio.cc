@@ -149,6 +149,8 @@ NerfstudioDataset ReadNerfstudio(const fs::path& path) {
     ds.json = ojson::parse(text);
   } catch (const nlohmann::json::parse_error& e) {
     ThrowInput("{}: not valid JSON at byte {} ({})", file.string(), e.byte, e.what());
+  } catch (const nlohmann::json::exception& e) {  // e.g. a number out of range
+    ThrowInput("{}: not valid JSON ({})", file.string(), e.what());
   }
   ds.trailing_newline = !text.empty() && text.back() == '\n';
   const std::string where = file.string();

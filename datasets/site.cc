@@ -2,6 +2,7 @@
 
 #include <cctype>
 #include <cmath>
+#include <map>
 #include <set>
 
 #include "core/error.h"
@@ -208,12 +209,12 @@ Site ReadSite(const fs::path& dir) {
 
   const nlohmann::json& instances = JsonField(json, "instances", where);
   MAVIS_CHECK_INPUT(instances.is_array(), "{}: key 'instances' must be an array", where);
-  std::set<int> ids;
+  std::map<int, Label> ids;  // id -> class
   for (std::size_t i = 0; i < instances.size(); ++i) {
     const std::string iwhere = fmt::format("{}: instances[{}]", where, i);
     SiteInstance inst = InstanceFromJson(instances[i], iwhere);
     MAVIS_CHECK_INPUT(inst.id >= 0, "{}: key 'id' must be >= 0, got {}", iwhere, inst.id);
-    MAVIS_CHECK_INPUT(ids.insert(inst.id).second, "{}: duplicate instance id {}", iwhere, inst.id);
+    MAVIS_CHECK_INPUT(ids.emplace(inst.id, inst.label).second, "{}: duplicate instance id {}", iwhere, inst.id);
     site.instances.push_back(inst);
   }
 
@@ -253,9 +254,13 @@ Site ReadSite(const fs::path& dir) {
     MAVIS_CHECK_INPUT(labels[f] >= 0 && labels[f] <= static_cast<int>(Label::kColumn),
                       "{}: face {} property 'label' is {}, expected 0..4", pwhere, f, labels[f]);
     mesh.face_label[f] = static_cast<std::uint8_t>(labels[f]);
-    MAVIS_CHECK_INPUT(mesh.face_instance[f] == -1 || ids.count(mesh.face_instance[f]),
-                      "{}: face {} property 'instance' is {}, which site.json does not list", pwhere, f,
-                      mesh.face_instance[f]);
+    const int id = mesh.face_instance[f];
+    const auto inst = ids.find(id);
+    MAVIS_CHECK_INPUT(id == -1 || inst != ids.end(),
+                      "{}: face {} property 'instance' is {}, which site.json does not list", pwhere, f, id);
+    MAVIS_CHECK_INPUT(id == -1 || static_cast<int>(inst->second) == labels[f],
+                      "{}: face {} property 'label' is {} but its instance {} is a {}", pwhere, f, labels[f], id,
+                      LabelName(inst->second));
     MAVIS_CHECK_INPUT(material[f] >= 0 && material[f] < static_cast<int>(site.materials.size()),
                       "{}: face {} property 'material' is {}, site.json lists {} materials", pwhere, f, material[f],
                       site.materials.size());

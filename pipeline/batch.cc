@@ -32,9 +32,11 @@ std::vector<Selected> SelectInstances(const nlohmann::json& config, const fs::pa
   const auto classes = sel["classes"].get<std::vector<std::string>>();
   const int max = sel["max"].get<int>();
   std::vector<SiteInstance> truth;
-  for (const auto& j : ReadJson(site_dir / "site.json").at("instances")) truth.push_back(InstanceFromJson(j, "site.json"));
+  const nlohmann::json site = ReadJson(site_dir / "site.json");
+  for (const auto& j : site.at("instances")) truth.push_back(InstanceFromJson(j, "site.json"));
   std::vector<Selected> out;
-  for (const auto& j : ReadJson(segment_dir / "instances.json").at("instances")) {
+  const nlohmann::json detected = ReadJson(segment_dir / "instances.json");
+  for (const auto& j : detected.at("instances")) {
     const SiteInstance found = InstanceFromJson(j, "instances.json");
     const std::string cls = j.value("class", "");
     if (std::find(classes.begin(), classes.end(), cls) == classes.end()) continue;
@@ -141,8 +143,8 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
     splat.erase("downscale");
     specs.push_back({"splat/" + n,
                      "splat",
-                     {{"splat", splat}, {"instance", s.instance}, {"site_instance", s.site_instance}, {"downscale", downscale}},
-                     {{"capture", "capture/" + n}, {"refine", "refine/" + n}},
+                     {{"splat", splat}, {"instance", s.instance}, {"downscale", downscale}},
+                     {{"refine", "refine/" + n}},
                      {}});
     for (const char* type : {"capture/", "triage/", "refine/", "splat/"}) report.deps[type + n] = type + n;
   }

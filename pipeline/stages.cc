@@ -14,7 +14,6 @@
 #include "datasets/capture_log.h"
 #include "datasets/site.h"
 #include "datasets/site_generator.h"
-#include "datasets/tum.h"
 #include "flight/perception/segment.h"
 #include "pipeline/batch.h"
 #include "pipeline/report.h"
@@ -69,11 +68,25 @@ nlohmann::json RunSegmentStage(const StageContext& ctx) {
   return RunSegment(OptionsFrom<SegmentOptions>(ctx, "segment"), map, &map, ctx.out_dir);
 }
 
+// Writes LOG/masks/<image stem>.png (255 inside `site_instance`) from the simulator's
+// ground-truth instance images, for the splat stage's masked PSNR.
+void WriteInstanceMasks(const fs::path& log_dir, int site_instance) {
+  for (const CaptureFrame& frame : ReadCaptureLog(log_dir).frames) {
+    const fs::path ids = log_dir / "gt" / fmt::format("{:06d}_instance.png", frame.id);
+    if (!fs::exists(ids)) continue;
+    const cv::Mat mask = ReadImage(ids) == site_instance + 1;  // stored as id + 1, 0 = none
+    WriteImage(log_dir / "masks" / (FrameImagePath(log_dir, frame).stem().string() + ".png"), mask);
+  }
+}
+
 nlohmann::json RunCaptureStage(const StageContext& ctx) {
   const OrbitOptions orbit = OptionsFrom<OrbitOptions>(ctx, "orbit");
   CaptureOptions capture = OptionsFrom<CaptureOptions>(ctx, "capture");
-  capture.ground_truth = true;  // instance masks for the masked PSNR of the splat stage
-  return CaptureOrbit(ReadSite(SiteDir(ctx)), orbit, capture, ctx.out_dir / "log").ToJson();
+  capture.ground_truth = true;
+  const fs::path log = ctx.out_dir / "log";
+  const nlohmann::json summary = CaptureOrbit(ReadSite(SiteDir(ctx)), orbit, capture, log).ToJson();
+  WriteInstanceMasks(log, orbit.instance);
+  return summary;
 }
 
 nlohmann::json RunTriageStage(const StageContext& ctx) {
@@ -90,55 +103,18 @@ nlohmann::json RunRefineStage(const StageContext& ctx) {
   return RunRefine(options, ctx.inputs.at("capture") / "log", &keep, &instances, ctx.out_dir);
 }
 
-// The frames the refine stage kept, with their refined poses and the instance's masks from
-// the simulator's ground truth: the training set of one instance.
-fs::path WriteTrainingLog(const fs::path& capture_log, const fs::path& refine_dir, int site_instance,
-                          const fs::path& out) {
-  const CaptureLog log = ReadCaptureLog(capture_log);
-  std::map<double, Rigid3d> refined;
-  for (const auto& p : ReadTum(refine_dir / "poses.tum")) refined[p.timestamp] = p.pose;
-  CaptureLogWriter writer(out);
-  for (CaptureFrame frame : log.frames) {
-    auto it = refined.lower_bound(frame.timestamp - 1e-6);
-    if (it == refined.end() || std::abs(it->first - frame.timestamp) > 1e-6) continue;
-    frame.world_from_cam = it->second;
-    const fs::path image = FrameImagePath(capture_log, frame);
-    const fs::path gt_instance = capture_log / "gt" / (image.stem().string() + "_instance.png");
-    if (fs::exists(gt_instance)) {
-      const cv::Mat ids = ReadImage(gt_instance);
-      cv::Mat mask;
-      if (ids.depth() == CV_16U || ids.depth() == CV_32S || ids.channels() == 1) {
-        cv::Mat ids32;
-        ids.convertTo(ids32, CV_32S);
-        mask = (ids32 == site_instance);
-        WriteImage(writer.staging_dir() / "masks" / (image.stem().string() + ".png"), mask);
-      }
-    }
-    frame.image.clear();
-    writer.AddFrame(frame, ReadImage(image));
-  }
-  CaptureLog metadata = log;
-  metadata.source = "mavis pipeline: refined " + log.source;
-  writer.Finish(metadata);
-  return out;
-}
-
 nlohmann::json RunSplatStage(const StageContext& ctx) {
-  const int instance = ctx.params.value("site_instance", -1);
+  const std::string id = std::to_string(ctx.params.at("instance").at("id").get<int>());
   const fs::path refine = ctx.inputs.at("refine");
-  const fs::path log = WriteTrainingLog(ctx.inputs.at("capture") / "log", refine, instance,
-                                        ctx.out_dir / "training_log");
   SplatDataOptions data;
-  data.data = log;
-  const fs::path points = refine / "points" / (std::to_string(ctx.params.at("instance").at("id").get<int>()) + ".ply");
-  if (fs::exists(points)) data.points = points;
+  data.data = refine / "views" / (id + ".json");  // refined poses, train/test split, the log
+  if (fs::exists(refine / "points" / (id + ".ply"))) data.points = refine / "points" / (id + ".ply");
   data.cache_dir = ctx.out_dir / "cache";
   data.downscale = ctx.params.value("downscale", 1);
   data.Check();
   const nlohmann::json metrics = TrainSplat(OptionsFrom<SplatOptions>(ctx, "splat"), LoadTrainingData(data), ctx.out_dir);
-  // The float image cache is only worth keeping inside one run; the stage output stays small.
+  // Decoded float images: only worth keeping within the run; the stage output stays small.
   fs::remove_all(data.cache_dir);
-  fs::remove_all(log);
   return metrics;
 }
 

@@ -59,6 +59,44 @@ std::array<double, 7> GaussianTaps() {
 // Rows per ParallelFor chunk: enough work per task that small images stay on one thread.
 constexpr std::size_t kRowGrain = 32;
 
+// Image-sized buffers reused across calls: fresh multi-megabyte allocations cost more in page
+// faults than the filtering. A locked pool, not thread_local, because TBB may run another
+// image's scoring on a thread that is waiting inside this one.
+class Scratch {
+ public:
+  Scratch(int rows, int cols) {
+    {
+      std::lock_guard<std::mutex> lock(PoolMutex());
+      if (!Pool().empty()) {
+        buffer_ = std::move(Pool().back());
+        Pool().pop_back();
+      }
+    }
+    const std::size_t n = static_cast<std::size_t>(rows) * cols;
+    if (buffer_.size() < n) buffer_.resize(n);
+    mat_ = cv::Mat(rows, cols, CV_64F, buffer_.data());
+  }
+  ~Scratch() {
+    std::lock_guard<std::mutex> lock(PoolMutex());
+    if (Pool().size() < 64) Pool().push_back(std::move(buffer_));
+  }
+  Scratch(const Scratch&) = delete;
+  Scratch& operator=(const Scratch&) = delete;
+  cv::Mat& mat() { return mat_; }
+
+ private:
+  static std::vector<std::vector<double>>& Pool() {
+    static std::vector<std::vector<double>> pool;
+    return pool;
+  }
+  static std::mutex& PoolMutex() {
+    static std::mutex mutex;
+    return mutex;
+  }
+  std::vector<double> buffer_;
+  cv::Mat mat_;
+};
+
 }  // namespace
 
 double AggdGridAlpha(int index) { return Grid().alpha[index]; }
@@ -144,12 +182,16 @@ cv::Mat NiqeGrey(const cv::Mat& image) {
   return grey;
 }
 
-cv::Mat Mscn(const cv::Mat& grey, cv::Mat* sigma_out) {
-  CV_Assert(grey.type() == CV_64F && grey.isContinuous());
+namespace {
+
+// Mscn into a preallocated `mscn` (rows × cols of `grey`, any stride).
+void MscnInto(const cv::Mat& grey, cv::Mat& mscn, cv::Mat* sigma_out) {
+  CV_Assert(grey.type() == CV_64F && mscn.size() == grey.size() && mscn.type() == CV_64F);
   const int rows = grey.rows, cols = grey.cols;
   static const std::array<double, 7> w = GaussianTaps();
   // Horizontal pass of I and I², replicate border.
-  cv::Mat h1(rows, cols, CV_64F), h2(rows, cols, CV_64F);
+  Scratch s1(rows, cols), s2(rows, cols);
+  cv::Mat &h1 = s1.mat(), &h2 = s2.mat();
   ParallelFor(rows, [&](std::size_t begin, std::size_t end) {
     std::vector<double> pad(cols + 6);
     for (std::size_t y = begin; y < end; ++y) {
@@ -170,7 +212,6 @@ cv::Mat Mscn(const cv::Mat& grey, cv::Mat* sigma_out) {
     }
   }, kRowGrain);
   // Vertical pass, then (I − mu)/(sigma + 1).
-  cv::Mat mscn(rows, cols, CV_64F);
   if (sigma_out) sigma_out->create(rows, cols, CV_64F);
   ParallelFor(rows, [&](std::size_t begin, std::size_t end) {
     std::vector<double> mu(cols), mu2(cols);
@@ -198,21 +239,22 @@ cv::Mat Mscn(const cv::Mat& grey, cv::Mat* sigma_out) {
       }
     }
   }, kRowGrain);
-  return mscn;
 }
 
-cv::Mat ResizeHalfMatlab(const cv::Mat& image) {
+// ResizeHalfMatlab into a preallocated `result` (floor(rows/2) × floor(cols/2)).
+void ResizeHalfInto(const cv::Mat& image, cv::Mat& result) {
   CV_Assert(image.type() == CV_64F);
   static constexpr double kTaps[8] = {-0.01171875, -0.03515625, 0.11328125, 0.43359375,
                                       0.43359375,  0.11328125,  -0.03515625, -0.01171875};
   const int rows = image.rows, cols = image.cols, out_rows = rows / 2, out_cols = cols / 2;
-  MAVIS_CHECK_INPUT(out_rows > 0 && out_cols > 0, "image {}x{} too small to halve", cols, rows);
   auto mirror = [](int j, int n) {  // half-sample symmetric: -1 → 0, n → n-1
     while (j < 0 || j >= n) j = j < 0 ? -j - 1 : 2 * n - 1 - j;
     return j;
   };
   // Rows first (as imresize does for a scale applied to both dimensions), then columns.
-  cv::Mat tmp(out_rows, cols, CV_64F);
+  CV_Assert(result.rows == out_rows && result.cols == out_cols && result.type() == CV_64F);
+  Scratch scratch(out_rows, cols);
+  cv::Mat& tmp = scratch.mat();
   ParallelFor(out_rows, [&](std::size_t begin, std::size_t end) {
     for (std::size_t ii = begin; ii < end; ++ii) {
       const int i = static_cast<int>(ii);
@@ -224,7 +266,6 @@ cv::Mat ResizeHalfMatlab(const cv::Mat& image) {
       }
     }
   }, kRowGrain);
-  cv::Mat result(out_rows, out_cols, CV_64F);
   ParallelFor(out_rows, [&](std::size_t begin, std::size_t end) {
     std::vector<double> pad(cols + 8);
     for (std::size_t ii = begin; ii < end; ++ii) {
@@ -239,6 +280,21 @@ cv::Mat ResizeHalfMatlab(const cv::Mat& image) {
       }
     }
   }, kRowGrain);
+}
+
+}  // namespace
+
+cv::Mat Mscn(const cv::Mat& grey, cv::Mat* sigma) {
+  cv::Mat mscn(grey.rows, grey.cols, CV_64F);
+  MscnInto(grey, mscn, sigma);
+  return mscn;
+}
+
+cv::Mat ResizeHalfMatlab(const cv::Mat& image) {
+  CV_Assert(image.type() == CV_64F);
+  MAVIS_CHECK_INPUT(image.rows >= 2 && image.cols >= 2, "image {}x{} too small to halve", image.cols, image.rows);
+  cv::Mat result(image.rows / 2, image.cols / 2, CV_64F);
+  ResizeHalfInto(image, result);
   return result;
 }
 
@@ -295,8 +351,9 @@ struct LaneStats {
 void BlockFeatures(const double* b, int n, double* feat) {
   const AggdGrid& grid = Grid();
   LaneStats s[5];
-  std::vector<double> prod(4 * static_cast<std::size_t>(n));
-  double* p[4] = {prod.data(), prod.data() + n, prod.data() + 2 * n, prod.data() + 3 * n};
+  CV_Assert(n <= kNiqeBlock);
+  double prod[4][kNiqeBlock];
+  double* p[4] = {prod[0], prod[1], prod[2], prod[3]};
   for (int i = 0; i < n; ++i) {
     const double* row = b + i * n;
     const double* up = b + ((i + n - 1) % n) * n;  // shifts wrap inside the block
@@ -350,11 +407,14 @@ Eigen::MatrixXd NiqeFeatures(const cv::Mat& grey_in, std::vector<double>* block_
   MAVIS_CHECK_INPUT(block_rows > 0 && block_cols > 0,
                     "{}: image is {}x{}, smaller than one {} px NIQE block", where, grey_in.cols,
                     grey_in.rows, kNiqeBlock);
-  cv::Mat grey = grey_in(cv::Rect(0, 0, block_cols * kNiqeBlock, block_rows * kNiqeBlock)).clone();
+  const cv::Mat crop = grey_in(cv::Rect(0, 0, block_cols * kNiqeBlock, block_rows * kNiqeBlock));
+  Scratch mscn1(crop.rows, crop.cols), half(crop.rows / 2, crop.cols / 2), mscn2(crop.rows / 2, crop.cols / 2);
   Eigen::MatrixXd features(block_rows * block_cols, kNiqeFeatures);
   for (int scale = 1; scale <= 2; ++scale) {
     cv::Mat sigma;
-    const cv::Mat mscn = Mscn(grey, scale == 1 && block_sigma ? &sigma : nullptr);
+    const cv::Mat& grey = scale == 1 ? crop : half.mat();
+    cv::Mat& mscn = scale == 1 ? mscn1.mat() : mscn2.mat();
+    MscnInto(grey, mscn, scale == 1 && block_sigma ? &sigma : nullptr);
     ScaleFeatures(mscn, kNiqeBlock / scale, block_rows, block_cols, 18 * (scale - 1), features);
     if (scale == 1 && block_sigma) {
       block_sigma->assign(static_cast<std::size_t>(block_rows) * block_cols, 0.0);
@@ -365,7 +425,7 @@ Eigen::MatrixXd NiqeFeatures(const cv::Mat& grey_in, std::vector<double>* block_
         }
       }
     }
-    if (scale == 1) grey = ResizeHalfMatlab(grey);
+    if (scale == 1) ResizeHalfInto(crop, half.mat());
   }
   return features;
 }

@@ -30,6 +30,9 @@ struct TriageOptions {
   double blur_threshold_px = 3.0;    // metrics: frames with blur_px above this should be dropped
   void Check() const;
 };
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TriageOptions, policy, model, analysis_width, s_dis, relative_threshold,
+                                                window, reference_quantile, niqe_outlier_ratio, fine_sigma,
+                                                blur_threshold_px)
 
 // What is measured on one frame (independent of the other frames).
 struct FrameMeasures {

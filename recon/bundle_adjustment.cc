@@ -143,14 +143,12 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& o, Reconstru
   std::unique_ptr<ceres::SubsetManifold> intrinsics_manifold;
   if (refine_camera) {
     std::vector<int> fixed;
-    if (!o.refine_focal) fixed.insert(fixed.end(), {0, 1});
-    if (single) fixed.push_back(1);
-    if (!o.refine_principal_point) fixed.insert(fixed.end(), {2, 3});
-    for (int i = 0; i < 8; ++i) {
-      if (!o.refine_distortion || i >= NumDistortion(rec.camera.model)) fixed.push_back(4 + i);
+    for (int i = 0; i < 12; ++i) {
+      const bool keep = i < 2    ? o.refine_focal && !(single && i == 1)
+                        : i < 4 ? o.refine_principal_point
+                                : o.refine_distortion && i - 4 < NumDistortion(rec.camera.model);
+      if (!keep) fixed.push_back(i);
     }
-    std::sort(fixed.begin(), fixed.end());
-    fixed.erase(std::unique(fixed.begin(), fixed.end()), fixed.end());
     if (fixed.size() == 12) {
       problem.SetParameterBlockConstant(intrinsics.data());
     } else if (!fixed.empty()) {

@@ -20,10 +20,13 @@ struct BundleAdjustmentOptions {
   bool refine_principal_point = false;
   bool refine_distortion = false;           // only the coefficients the camera model has
   std::string linear_solver = "sparse_schur";  // or "sparse_normal_cholesky" (both SuiteSparse)
-  int max_iterations = 100;
-  double function_tolerance = 1e-8;
+  int max_iterations = 50;
+  double function_tolerance = 1e-6;
   void Check() const;  // throws InputError naming the field
 };
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(BundleAdjustmentOptions, loss, loss_scale, prior_position_sigma,
+                                                prior_rotation_sigma_deg, refine_focal, refine_principal_point,
+                                                refine_distortion, linear_solver, max_iterations, function_tolerance)
 
 struct BundleAdjustmentSummary {
   bool usable = false;  // Ceres ended with a usable solution

@@ -1,6 +1,8 @@
 // Keypoints and descriptors of one frame (OpenCV SIFT, or ORB for speed).
 #pragma once
 
+#include <nlohmann/json.hpp>
+
 #include <string>
 #include <vector>
 
@@ -16,6 +18,7 @@ struct FeatureOptions {
   double contrast_threshold = 0.02; // SIFT only; OpenCV's default 0.04 finds too few on dim renders
   void Check() const;               // throws InputError naming the field
 };
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(FeatureOptions, type, max_features, analysis_scale, contrast_threshold)
 
 struct FrameFeatures {
   std::vector<Eigen::Vector2d> keypoints;  // full-resolution pixels, as observed (distorted)

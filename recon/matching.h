@@ -26,6 +26,9 @@ struct MatchingOptions {
   int min_matches = 15;              // a pair with fewer verified matches is dropped
   void Check() const;
 };
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MatchingOptions, min_baseline, max_baseline, max_view_angle_deg,
+                                                scene_depth, min_overlap, max_pairs_per_image, ratio, epipolar_sigmas,
+                                                ransac_threshold_px, min_matches)
 
 // Pairs (i < j) of images worth matching, judged from cam_from_world.
 std::vector<std::pair<int, int>> SelectPairs(const MatchingOptions& options, const Reconstruction& reconstruction);

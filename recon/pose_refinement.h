@@ -20,6 +20,8 @@ struct PoseRefinementOptions {
   double tolerance_sigmas = 4.0; // a frame moving further from its prior than this many sigmas is reverted
   void Check() const;
 };
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PoseRefinementOptions, triangulation, bundle_adjustment, min_depth,
+                                                gate_shrink, min_observations, tolerance_sigmas)
 
 struct PoseRefinementResult {
   std::vector<BundleAdjustmentSummary> rounds;

@@ -23,6 +23,8 @@ struct RefineOptions {
   double map_point_radius = 0.05;  // m, radius of a map point as an occluder
   void Check() const;  // throws InputError naming the field
 };
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RefineOptions, features, matching, refinement, views, site, map,
+                                                map_point_radius)
 
 // Outputs in out_dir (written to a staging folder, renamed when complete): poses.tum
 // (world_from_cam of every kept frame, refined or its prior), sparse/{cameras,images,points3D}.txt,

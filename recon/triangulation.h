@@ -12,12 +12,14 @@
 namespace mavis {
 
 struct TriangulationOptions {
-  double min_angle_deg = 1.5;           // widest angle between two rays of a point must reach this
+  double min_angle_deg = 2.0;           // widest angle between two rays of a point must reach this
   double max_reprojection_error = 2.0;  // px; worse observations are dropped, one at a time
   int min_track_length = 2;             // inliers a point needs
   int refine_iterations = 8;            // Gauss-Newton steps after the DLT
   void Check() const;                   // throws InputError naming the field
 };
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TriangulationOptions, min_angle_deg, max_reprojection_error,
+                                                min_track_length, refine_iterations)
 
 // Linear (DLT) point from normalised rays (x/z, y/z) seen by cam_from_world; nullopt when
 // the system is degenerate (parallel rays, fewer than two views).

@@ -2,6 +2,8 @@
 // Embree occlusion test), split into training and held-out views, and initialisation points.
 #pragma once
 
+#include <nlohmann/json.hpp>
+
 #include <array>
 #include <cstdint>
 #include <memory>
@@ -40,6 +42,8 @@ struct ViewSetOptions {
   double point_margin = 0.15;         // m around the bounding box for initialisation points
   void Check() const;
 };
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ViewSetOptions, test_every, surface_samples, min_visible_fraction,
+                                                occlusion_margin, point_margin)
 
 struct InstanceViews {
   int instance = -1;

@@ -1,13 +1,12 @@
 // Hand-written: no CPU 3DGS rasteriser library exists; the math follows Kerbl et al. 2023.
 #include "splatting/rasterizer.h"
 
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <bit>
 #include <cmath>
 #include <numeric>
-
-#include <Eigen/Core>
-#include <Eigen/Geometry>
 
 #include "core/parallel.h"
 #include "splatting/sh.h"
@@ -71,50 +70,62 @@ struct CameraT {
 template <typename T>
 void Preprocess(const GaussiansT<T>& m, const CameraT<T>& cam, int degree, int width, int height, RasterState<T>* s) {
   const std::size_t n = m.size();
-  ParallelFor(n, [&](std::size_t begin, std::size_t end) {
-    for (std::size_t i = begin; i < end; ++i) {
-      s->radius[i] = 0;
-      const Vec3<T> p(m.means[3 * i], m.means[3 * i + 1], m.means[3 * i + 2]);
-      const Vec3<T> t = cam.rot * p + cam.trans;
-      s->cam_points[3 * i] = t.x(), s->cam_points[3 * i + 1] = t.y(), s->cam_points[3 * i + 2] = t.z();
-      s->depth[i] = t.z();
-      if (!(t.z() > cam.near)) continue;
-      T qn;
-      const Mat3<T> r = RotationOf(&m.rotations[4 * i], &qn);
-      const Vec3<T> sc(std::exp(m.log_scales[3 * i]), std::exp(m.log_scales[3 * i + 1]), std::exp(m.log_scales[3 * i + 2]));
-      const Mat3<T> mm = r * sc.asDiagonal();
-      const Mat3<T> sigma = mm * mm.transpose();
-      const T iz = T(1) / t.z();
-      const T ux = std::clamp(t.x() * iz, -cam.lim_x, cam.lim_x), uy = std::clamp(t.y() * iz, -cam.lim_y, cam.lim_y);
-      Eigen::Matrix<T, 2, 3> j;
-      j << cam.fx * iz, T(0), -cam.fx * ux * iz, T(0), cam.fy * iz, -cam.fy * uy * iz;
-      const Eigen::Matrix<T, 2, 3> tm = j * cam.rot;
-      const Eigen::Matrix<T, 2, 2> cov = tm * sigma * tm.transpose();
-      const T a = cov(0, 0) + T(0.3), b = cov(0, 1), c = cov(1, 1) + T(0.3);
-      const T det = a * c - b * b;
-      if (!(det > T(0))) continue;
-      const T mid = T(0.5) * (a + c);
-      const T lambda = mid + std::sqrt(std::max(T(0.1), mid * mid - det));
-      const T u = cam.fx * t.x() * iz + cam.cx, v = cam.fy * t.y() * iz + cam.cy;
-      const T rad = std::ceil(T(3) * std::sqrt(lambda));
-      if (!std::isfinite(u) || !std::isfinite(v) || !std::isfinite(rad)) continue;
-      const auto tile_lo = [](T x, int tiles) { return std::clamp(static_cast<int>(std::floor(x / T(kTileSize))), 0, tiles); };
-      const int x0 = tile_lo(u - rad, s->tiles_x), x1 = tile_lo(u + rad + T(kTileSize - 1), s->tiles_x);
-      const int y0 = tile_lo(v - rad, s->tiles_y), y1 = tile_lo(v + rad + T(kTileSize - 1), s->tiles_y);
-      if (x0 >= x1 || y0 >= y1) continue;
-      (void)width, (void)height;
-      s->radius[i] = static_cast<int>(rad);
-      s->rect[4 * i] = x0, s->rect[4 * i + 1] = x1, s->rect[4 * i + 2] = y0, s->rect[4 * i + 3] = y1;
-      s->mean2d[2 * i] = u, s->mean2d[2 * i + 1] = v;
-      s->conic[3 * i] = c / det, s->conic[3 * i + 1] = -b / det, s->conic[3 * i + 2] = a / det;
-      s->opacity[i] = T(1) / (T(1) + std::exp(-m.opacities[i]));
-      Vec3<T> dir = p - cam.center;
-      dir /= dir.norm();
-      bool cl[3];
-      sh::Evaluate(degree, dir.data(), &m.sh_dc[3 * i], &m.sh_rest[45 * i], &s->rgb[3 * i], cl);
-      for (int k = 0; k < 3; ++k) s->clamped[3 * i + k] = cl[k];
-    }
-  }, 1024);
+  ParallelFor(
+      n,
+      [&](std::size_t begin, std::size_t end) {
+        for (std::size_t i = begin; i < end; ++i) {
+          s->radius[i] = 0;
+          const Vec3<T> p(m.means[3 * i], m.means[3 * i + 1], m.means[3 * i + 2]);
+          const Vec3<T> t = cam.rot * p + cam.trans;
+          s->cam_points[3 * i] = t.x(), s->cam_points[3 * i + 1] = t.y(), s->cam_points[3 * i + 2] = t.z();
+          s->depth[i] = t.z();
+          if (!(t.z() > cam.near)) continue;
+          T qn;
+          const Mat3<T> r = RotationOf(&m.rotations[4 * i], &qn);
+          const Vec3<T> sc(std::exp(m.log_scales[3 * i]), std::exp(m.log_scales[3 * i + 1]),
+                           std::exp(m.log_scales[3 * i + 2]));
+          const Mat3<T> mm = r * sc.asDiagonal();
+          const Mat3<T> sigma = mm * mm.transpose();
+          const T iz = T(1) / t.z();
+          const T ux = std::clamp(t.x() * iz, -cam.lim_x, cam.lim_x),
+                  uy = std::clamp(t.y() * iz, -cam.lim_y, cam.lim_y);
+          Eigen::Matrix<T, 2, 3> j;
+          j << cam.fx * iz, T(0), -cam.fx * ux * iz, T(0), cam.fy * iz, -cam.fy * uy * iz;
+          const Eigen::Matrix<T, 2, 3> tm = j * cam.rot;
+          const Eigen::Matrix<T, 2, 2> cov = tm * sigma * tm.transpose();
+          const T a = cov(0, 0) + T(0.3), b = cov(0, 1), c = cov(1, 1) + T(0.3);
+          const T det = a * c - b * b;
+          if (!(det > T(0))) continue;
+          const T mid = T(0.5) * (a + c);
+          const T lambda = mid + std::sqrt(std::max(T(0.1), mid * mid - det));
+          const T u = cam.fx * t.x() * iz + cam.cx, v = cam.fy * t.y() * iz + cam.cy;
+          // 3 sigma as the reference, or less where even the centre's alpha o * exp(power) falls
+          // below 1/255: pixels beyond that ellipse are skipped by the blending test anyway.
+          const T opacity = T(1) / (T(1) + std::exp(-m.opacities[i]));
+          if (!(T(255) * opacity > T(1))) continue;
+          const T sigmas = std::min(T(3), std::sqrt(T(2) * std::log(T(255) * opacity)));
+          const T rad = std::ceil(sigmas * std::sqrt(lambda));
+          if (!std::isfinite(u) || !std::isfinite(v) || !std::isfinite(rad)) continue;
+          const auto tile_lo = [](T x, int tiles) {
+            return std::clamp(static_cast<int>(std::floor(x / T(kTileSize))), 0, tiles);
+          };
+          const int x0 = tile_lo(u - rad, s->tiles_x), x1 = tile_lo(u + rad + T(kTileSize - 1), s->tiles_x);
+          const int y0 = tile_lo(v - rad, s->tiles_y), y1 = tile_lo(v + rad + T(kTileSize - 1), s->tiles_y);
+          if (x0 >= x1 || y0 >= y1) continue;
+          (void)width, (void)height;
+          s->radius[i] = static_cast<int>(rad);
+          s->rect[4 * i] = x0, s->rect[4 * i + 1] = x1, s->rect[4 * i + 2] = y0, s->rect[4 * i + 3] = y1;
+          s->mean2d[2 * i] = u, s->mean2d[2 * i + 1] = v;
+          s->conic[3 * i] = c / det, s->conic[3 * i + 1] = -b / det, s->conic[3 * i + 2] = a / det;
+          s->opacity[i] = opacity;
+          Vec3<T> dir = p - cam.center;
+          dir /= dir.norm();
+          bool cl[3];
+          sh::Evaluate(degree, dir.data(), &m.sh_dc[3 * i], &m.sh_rest[45 * i], &s->rgb[3 * i], cl);
+          for (int k = 0; k < 3; ++k) s->clamped[3 * i + k] = cl[k];
+        }
+      },
+      1024);
 }
 
 template <typename T>
@@ -169,8 +180,9 @@ void TilePixels(const RasterState<T>& s, int tile, T* px, T* py, T* inside) {
   }
 }
 
-// Rows [*lo, *hi) of the tile (tile row y0) that Gaussian g's 3-sigma box touches: a Gaussian
-// covers few rows of most tiles it is listed in, so whole rows of pixels are skipped.
+// Rows [*lo, *hi) of the tile (top row y0) that Gaussian g's box touches: a Gaussian covers a
+// few rows of most tiles it is listed in, so whole rows of lanes are skipped. (Restricting the
+// columns too split the loop and GCC 12 stopped vectorising it.)
 template <typename T>
 bool RowRange(const RasterState<T>& s, std::uint32_t g, int y0, int* lo, int* hi) {
   const T my = s.mean2d[2 * g + 1], rad = T(s.radius[g]);
@@ -198,20 +210,22 @@ void ForwardTile(int tile, RasterState<T>* s, T* image) {
     const Index kk = static_cast<Index>(k - begin + 1);
     int row_lo, row_hi;
     if (!RowRange(*s, g, y0, &row_lo, &row_hi)) continue;
+    {
 #pragma omp simd
-    for (int p = row_lo * kTileSize; p < row_hi * kTileSize; ++p) {
-      const T dx = mx - px[p], dy = my - py[p];
-      const T power = T(-0.5) * (ca * dx * dx + cc * dy * dy) - cbb * dx * dy;
-      const T alpha = std::min(T(0.99), op * ExpNonPositive(std::min(power, T(0))));
-      const T test = tr[p] * (T(1) - alpha);
-      const bool ok = alive[p] > T(0) && power <= T(0) && alpha >= min_alpha;
-      const bool stop = ok && test < T(1e-4);
-      const bool use = ok && !stop;
-      const T w = use ? alpha * tr[p] : T(0);
-      cr[p] += w * r, cg[p] += w * gg, cb[p] += w * b;
-      tr[p] = use ? test : tr[p];
-      last[p] = use ? kk : last[p];
-      alive[p] = stop ? T(0) : alive[p];
+      for (int p = row_lo * kTileSize; p < row_hi * kTileSize; ++p) {
+        const T dx = mx - px[p], dy = my - py[p];
+        const T power = T(-0.5) * (ca * dx * dx + cc * dy * dy) - cbb * dx * dy;
+        const T alpha = std::min(T(0.99), op * ExpNonPositive(std::min(power, T(0))));
+        const T test = tr[p] * (T(1) - alpha);
+        const bool ok = (alive[p] > T(0)) & (power <= T(0)) & (alpha >= min_alpha);  // & : no branches
+        const bool stop = ok & (test < T(1e-4));
+        const bool use = ok & !stop;
+        const T w = use ? alpha * tr[p] : T(0);
+        cr[p] += w * r, cg[p] += w * gg, cb[p] += w * b;
+        tr[p] = use ? test : tr[p];
+        last[p] = use ? kk : last[p];
+        alive[p] = stop ? T(0) : alive[p];
+      }
     }
     if (((k - begin) & 31) == 31) {
       T any = 0;
@@ -272,34 +286,36 @@ void BackwardTile(int tile, const T* dl_dimage, RasterState<T>* s) {
     T g_mx = 0, g_my = 0, g_a = 0, g_b = 0, g_c = 0, g_o = 0, g_r = 0, g_g = 0, g_bl = 0;
     int row_lo = 0, row_hi = 0;
     RowRange(*s, g, y0, &row_lo, &row_hi);
+    {
 #pragma omp simd reduction(+ : g_mx, g_my, g_a, g_b, g_c, g_o, g_r, g_g, g_bl)
-    for (int p = row_lo * kTileSize; p < row_hi * kTileSize; ++p) {
-      const T dx = mx - px[p], dy = my - py[p];
-      const T power = T(-0.5) * (ca * dx * dx + cc * dy * dy) - cbb * dx * dy;
-      const T gauss = ExpNonPositive(std::min(power, T(0)));
-      const T raw = op * gauss;
-      const T alpha = std::min(T(0.99), raw);
-      const bool use = j < last[p] && power <= T(0) && alpha >= min_alpha;
-      const T one_minus = T(1) - alpha;
-      const T tprev = tr[p] / one_minus;
-      const T w = use ? alpha * tprev : T(0);
-      g_r += w * dr[p], g_g += w * dg[p], g_bl += w * db[p];
-      const T nar = la[p] * lr[p] + (T(1) - la[p]) * ar[p];
-      const T nag = la[p] * lg[p] + (T(1) - la[p]) * ag[p];
-      const T nab = la[p] * lb[p] + (T(1) - la[p]) * ab[p];
-      const T dl_dalpha = ((r - nar) * dr[p] + (gg - nag) * dg[p] + (b - nab) * db[p]) * tprev - bgdot[p] / one_minus;
-      const bool smooth = use && raw < T(0.99);  // the clamp at 0.99 has zero slope
-      g_o += smooth ? gauss * dl_dalpha : T(0);
-      const T dl_dpower = smooth ? op * gauss * dl_dalpha : T(0);
-      g_mx += dl_dpower * (-ca * dx - cbb * dy);
-      g_my += dl_dpower * (-cc * dy - cbb * dx);
-      g_a += dl_dpower * (T(-0.5) * dx * dx);
-      g_c += dl_dpower * (T(-0.5) * dy * dy);
-      g_b += dl_dpower * (-dx * dy);
-      tr[p] = use ? tprev : tr[p];
-      ar[p] = use ? nar : ar[p], ag[p] = use ? nag : ag[p], ab[p] = use ? nab : ab[p];
-      la[p] = use ? alpha : la[p];
-      lr[p] = use ? r : lr[p], lg[p] = use ? gg : lg[p], lb[p] = use ? b : lb[p];
+      for (int p = row_lo * kTileSize; p < row_hi * kTileSize; ++p) {
+        const T dx = mx - px[p], dy = my - py[p];
+        const T power = T(-0.5) * (ca * dx * dx + cc * dy * dy) - cbb * dx * dy;
+        const T gauss = ExpNonPositive(std::min(power, T(0)));
+        const T raw = op * gauss;
+        const T alpha = std::min(T(0.99), raw);
+        const bool use = (j < last[p]) & (power <= T(0)) & (alpha >= min_alpha);
+        const T one_minus = T(1) - alpha;
+        const T tprev = tr[p] / one_minus;
+        const T w = use ? alpha * tprev : T(0);
+        g_r += w * dr[p], g_g += w * dg[p], g_bl += w * db[p];
+        const T nar = la[p] * lr[p] + (T(1) - la[p]) * ar[p];
+        const T nag = la[p] * lg[p] + (T(1) - la[p]) * ag[p];
+        const T nab = la[p] * lb[p] + (T(1) - la[p]) * ab[p];
+        const T dl_dalpha = ((r - nar) * dr[p] + (gg - nag) * dg[p] + (b - nab) * db[p]) * tprev - bgdot[p] / one_minus;
+        const bool smooth = use & (raw < T(0.99));  // the clamp at 0.99 has zero slope
+        g_o += smooth ? gauss * dl_dalpha : T(0);
+        const T dl_dpower = smooth ? op * gauss * dl_dalpha : T(0);
+        g_mx += dl_dpower * (-ca * dx - cbb * dy);
+        g_my += dl_dpower * (-cc * dy - cbb * dx);
+        g_a += dl_dpower * (T(-0.5) * dx * dx);
+        g_c += dl_dpower * (T(-0.5) * dy * dy);
+        g_b += dl_dpower * (-dx * dy);
+        tr[p] = use ? tprev : tr[p];
+        ar[p] = use ? nar : ar[p], ag[p] = use ? nag : ag[p], ab[p] = use ? nab : ab[p];
+        la[p] = use ? alpha : la[p];
+        lr[p] = use ? r : lr[p], lg[p] = use ? gg : lg[p], lb[p] = use ? b : lb[p];
+      }
     }
     T* out = &s->pair_grads[9 * std::size_t(s->tile_pair[k])];
     out[0] = g_mx, out[1] = g_my, out[2] = g_a, out[3] = g_b, out[4] = g_c, out[5] = g_o;
@@ -319,8 +335,8 @@ void BackwardGaussian(std::size_t i, const GaussiansT<T>& m, const CameraT<T>& c
   const Vec3<T> dir = dirv / dist;
   bool cl[3] = {s.clamped[3 * i] != 0, s.clamped[3 * i + 1] != 0, s.clamped[3 * i + 2] != 0};
   Vec3<T> dl_ddir;
-  sh::Backward(s.sh_degree, dir.data(), &m.sh_rest[45 * i], gs + 6, cl, &grads->sh_dc[3 * i],
-               &grads->sh_rest[45 * i], dl_ddir.data());
+  sh::Backward(s.sh_degree, dir.data(), &m.sh_rest[45 * i], gs + 6, cl, &grads->sh_dc[3 * i], &grads->sh_rest[45 * i],
+               dl_ddir.data());
   Vec3<T> dl_dp = (dl_ddir - dir * dir.dot(dl_ddir)) / dist;
   // Opacity.
   const T o = s.opacity[i];
@@ -411,8 +427,8 @@ void RasterizeForward(const GaussiansT<T>& model, const RasterCamera& camera, in
 }
 
 template <typename T>
-void RasterizeBackward(const GaussiansT<T>& model, const RasterCamera& camera, const T* dl_dimage,
-                       RasterState<T>* s, GaussiansT<T>* grads) {
+void RasterizeBackward(const GaussiansT<T>& model, const RasterCamera& camera, const T* dl_dimage, RasterState<T>* s,
+                       GaussiansT<T>* grads) {
   const std::size_t n = model.size();
   s->pair_grads.resize(9 * s->NumPairs());
   ParallelFor(static_cast<std::size_t>(s->tiles_x) * s->tiles_y, [&](std::size_t begin, std::size_t end) {
@@ -420,22 +436,29 @@ void RasterizeBackward(const GaussiansT<T>& model, const RasterCamera& camera, c
   });
   s->grad_mean2d.assign(2 * n, T(0));
   const CameraT<T> cam(camera);
-  ParallelFor(n, [&](std::size_t begin, std::size_t end) {
-    for (std::size_t i = begin; i < end; ++i) {
-      if (s->radius[i] <= 0) continue;
-      T gs[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-      for (std::uint32_t k = s->pair_offset[i]; k < s->pair_offset[i + 1]; ++k) {
-        for (int c = 0; c < 9; ++c) gs[c] += s->pair_grads[9 * std::size_t(k) + c];
-      }
-      s->grad_mean2d[2 * i] = gs[0], s->grad_mean2d[2 * i + 1] = gs[1];
-      BackwardGaussian(i, model, cam, *s, gs, grads);
-    }
-  }, 1024);
+  ParallelFor(
+      n,
+      [&](std::size_t begin, std::size_t end) {
+        for (std::size_t i = begin; i < end; ++i) {
+          if (s->radius[i] <= 0) continue;
+          T gs[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+          for (std::uint32_t k = s->pair_offset[i]; k < s->pair_offset[i + 1]; ++k) {
+            for (int c = 0; c < 9; ++c) gs[c] += s->pair_grads[9 * std::size_t(k) + c];
+          }
+          s->grad_mean2d[2 * i] = gs[0], s->grad_mean2d[2 * i + 1] = gs[1];
+          BackwardGaussian(i, model, cam, *s, gs, grads);
+        }
+      },
+      1024);
 }
 
-template void RasterizeForward(const GaussiansT<float>&, const RasterCamera&, int, const float[3], RasterState<float>*, float*);
-template void RasterizeForward(const GaussiansT<double>&, const RasterCamera&, int, const double[3], RasterState<double>*, double*);
-template void RasterizeBackward(const GaussiansT<float>&, const RasterCamera&, const float*, RasterState<float>*, GaussiansT<float>*);
-template void RasterizeBackward(const GaussiansT<double>&, const RasterCamera&, const double*, RasterState<double>*, GaussiansT<double>*);
+template void RasterizeForward(const GaussiansT<float>&, const RasterCamera&, int, const float[3], RasterState<float>*,
+                               float*);
+template void RasterizeForward(const GaussiansT<double>&, const RasterCamera&, int, const double[3],
+                               RasterState<double>*, double*);
+template void RasterizeBackward(const GaussiansT<float>&, const RasterCamera&, const float*, RasterState<float>*,
+                                GaussiansT<float>*);
+template void RasterizeBackward(const GaussiansT<double>&, const RasterCamera&, const double*, RasterState<double>*,
+                                GaussiansT<double>*);
 
 }  // namespace mavis

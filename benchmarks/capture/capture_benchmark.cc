@@ -2,6 +2,7 @@
 // motion-blurred 640x480 camera frames per second on two cores, and (with --survey) the whole
 // mapping survey. Writes benchmarks/results/capture.json with the machine it ran on.
 #include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -21,6 +22,13 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
+// CPU time of the whole process (all threads, llvmpipe's included): on a shared machine the
+// figure per CPU-second is what one idle core would deliver.
+double CpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
 
 std::string Command(const char* cmd) {
   std::string out;
@@ -40,6 +48,7 @@ int main(int argc, char** argv) {
   bool survey = false;
   bool lidar_only = false, camera_only = false;
   mavis::CaptureOptions capture;
+  int max_lamps = -1;
   std::string preset = "paper";
   std::string out = std::string(MAVIS_SOURCE_DIR) + "/benchmarks/results/capture.json";
   for (int i = 1; i < argc; ++i) {
@@ -49,6 +58,7 @@ int main(int argc, char** argv) {
     else if (a == "--out" && i + 1 < argc) out = argv[++i];
     else if (a == "--msaa" && i + 1 < argc) capture.msaa = std::atoi(argv[++i]);
     else if (a == "--camera-only") camera_only = true;
+    else if (a == "--lamps" && i + 1 < argc) max_lamps = std::atoi(argv[++i]);
     else if (a == "--lidar-only") lidar_only = true;
   }
   // llvmpipe's rasteriser threads: the camera figure is for two cores.
@@ -74,8 +84,9 @@ int main(int argc, char** argv) {
     constexpr int kFrames = 50;
     std::size_t points = 0;
     t0 = Clock::now();
+    const double cpu0 = CpuSeconds();
     for (int k = 0; k < kFrames; ++k) points += lidar.Scan(path, k * 0.1).size();
-    const double seconds = Seconds(t0);
+    const double seconds = Seconds(t0), cpu = CpuSeconds() - cpu0;
     const double rays = kFrames * lidar.options().points_per_second / lidar.options().frame_rate;
     result["lidar"] = {{"threads", 1},
                        {"frames", kFrames},
@@ -83,14 +94,20 @@ int main(int argc, char** argv) {
                        {"returns", points},
                        {"seconds", seconds},
                        {"rays_per_second", rays / seconds},
-                       {"times_real_time", (kFrames * 0.1) / seconds}};
-    std::printf("lidar: %.2f M rays/s on 1 thread = %.1fx real time\n", rays / seconds / 1e6, kFrames * 0.1 / seconds);
+                       {"times_real_time", (kFrames * 0.1) / seconds},
+                       {"cpu_seconds", cpu},
+                       {"rays_per_cpu_second", rays / cpu},
+                       {"times_real_time_per_cpu_second", (kFrames * 0.1) / cpu}};
+    std::printf("lidar: %.2f M rays/s on 1 thread = %.1fx real time (%.2f M rays per CPU-second)\n", rays / seconds / 1e6,
+                kFrames * 0.1 / seconds, rays / cpu / 1e6);
   }
 
   // Camera: 640x480, 8 sub-frames per exposure, llvmpipe on 2 threads.
   if (!lidar_only) {
     SetNumThreads(2);
-    Renderer renderer(site, capture.MakeCamera(), capture.MakeRenderOptions());
+    RenderOptions render = capture.MakeRenderOptions();
+    if (max_lamps >= 0) render.max_lamps = max_lamps;
+    Renderer renderer(site, capture.MakeCamera(), render);
     const Eigen::Vector3d mid = 0.5 * (site.bounds_min + site.bounds_max);
     auto pose_at = [&](double t) {
       Eigen::Matrix3d r;  // looking along +x, level
@@ -100,12 +117,13 @@ int main(int argc, char** argv) {
     constexpr int kFrames = 10;
     renderer.RenderImage({pose_at(0)}, 0);  // warm-up (shader JIT)
     t0 = Clock::now();
+    const double cpu0 = CpuSeconds();
     for (int k = 0; k < kFrames; ++k) {
       std::vector<Rigid3d> subframes;
       for (double ts : SubframeTimes(0.1 * k, capture.exposure, capture.subframes)) subframes.push_back(pose_at(ts));
       renderer.RenderImage(subframes, k);
     }
-    const double seconds = Seconds(t0);
+    const double seconds = Seconds(t0), cpu = CpuSeconds() - cpu0;
     t0 = Clock::now();
     for (int k = 0; k < kFrames; ++k) renderer.RenderGroundTruth(pose_at(0.1 * k));
     const double truth_seconds = Seconds(t0);
@@ -118,17 +136,21 @@ int main(int argc, char** argv) {
                         {"frames", kFrames},
                         {"seconds", seconds},
                         {"frames_per_second", kFrames / seconds},
+                        {"cpu_seconds", cpu},
+                        {"frames_per_two_cpu_seconds", 2 * kFrames / cpu},
                         {"ground_truth_per_second", kFrames / truth_seconds}};
-    std::printf("camera: %.2f blurred frames/s (%d sub-frames), ground truth %.1f/s\n", kFrames / seconds,
-                capture.subframes, kFrames / truth_seconds);
+    std::printf("camera: %.2f blurred frames/s (%d sub-frames; %.2f per 2 CPU-seconds), ground truth %.1f/s\n",
+                kFrames / seconds, capture.subframes, 2 * kFrames / cpu, kFrames / truth_seconds);
   }
 
   if (survey) {
     SetNumThreads(0);
     t0 = Clock::now();
+    const double cpu0 = CpuSeconds();
     const SurveyResult r = RunSurvey(site, SurveyOptions{});
     const double seconds = Seconds(t0);
     result["survey"] = {{"seconds", seconds},
+                        {"cpu_seconds", CpuSeconds() - cpu0},
                         {"seconds_flown", r.seconds_flown},
                         {"path_length", r.path_length},
                         {"points_simulated", r.points_simulated},

@@ -100,11 +100,13 @@ int main(int argc, char** argv) {
   std::string out = "benchmarks/results/perception.json";
   int seeds = 5;
   bool pmf = true;
+  std::string save_map;  // writes the seed-1 map (labelled) there and stops
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--out" && i + 1 < argc) out = argv[++i];
     else if (a == "--seeds" && i + 1 < argc) seeds = std::stoi(argv[++i]);
     else if (a == "--no-pmf") pmf = false;
+    else if (a == "--save-map" && i + 1 < argc) save_map = argv[++i];
   }
   nlohmann::json result;
   result["machine"] = {{"cpu", Shell("lscpu | sed -n 's/^Model name: *//p'")},
@@ -116,9 +118,14 @@ int main(int argc, char** argv) {
   nlohmann::json runs = nlohmann::json::array();
   for (int seed = 1; seed <= seeds; ++seed) {
     const LabelledCloud map = PaperMap(seed, std::getenv("PERCEPTION_DENSITY") ? std::atof(std::getenv("PERCEPTION_DENSITY")) : 400.0);
+    if (!save_map.empty()) {
+      WriteCloud(save_map, map);
+      return 0;
+    }
     const auto t = Clock::now();
     const Segmentation s = Segment(options, map.points);
     const double seconds = Since(t);
+    if (const char* dump = std::getenv("PERCEPTION_DUMP")) WriteCloud(dump, LabelledCloud{map.points, s.label, s.instance});
     nlohmann::json run;
     run["seed"] = seed;
     run["points"] = map.size();
@@ -128,6 +135,8 @@ int main(int argc, char** argv) {
     if (pmf) run["pmf_ground"] = PmfGround(map, 0.15);
     std::cerr << run.dump() << "\n";
     runs.push_back(run);
+    result["paper"] = runs;
+    WriteFileAtomic(out, result.dump(1) + "\n");  // partial results survive an interrupted run
   }
   result["paper"] = runs;
   // Speed: a 5-million-point map of the same building on 2 threads.

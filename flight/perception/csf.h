@@ -1,6 +1,8 @@
 // Cloth Simulation Filter (Zhang et al. 2016): separates the lowest (or highest) surface of a cloud.
 #pragma once
 
+#include <nlohmann/json.hpp>
+
 #include <cstdint>
 #include <limits>
 #include <vector>
@@ -24,6 +26,9 @@ struct CsfOptions {
                                   // large is a floor level of its own (raised dock, mezzanine); 0 = off
   void Check() const;             // throws InputError naming the bad field
 };
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(CsfOptions, cloth_resolution, rigidness, time_step,
+                                                class_threshold, iterations, slope_smoothing, gravity, damping,
+                                                smoothing_height, convergence, min_level_area)
 
 // The cloth over an upside-down cloud: heights `h` grow towards the cloth's start, so the
 // cloth falls to lower h and stops on the highest h in each cell (the filtered surface).

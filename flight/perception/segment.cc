@@ -342,6 +342,61 @@ void Segmenter::GroundAndRoof() {
     if (ground_found_ && near[i] && flat(full.of_point[i], up)) out_.label[i] = static_cast<std::uint8_t>(Label::kGround);
   }
 
+  // Raised levels the cloth cannot see from below when the floor under them is in the map
+  // (a loading dock, a ramp, a mezzanine over a visible floor): the cloth dropped again on
+  // what is not ground, kept where it lands on large, flat, connected areas.
+  if (ground_found_ && o_.csf.min_level_area > 0) {
+    std::vector<Eigen::Vector3f> upper(points_);
+    for (std::size_t i = 0; i < n; ++i) {
+      if (out_.label[i] != 0) upper[i] = Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN());
+    }
+    const CsfResult level = RunCsf(o_.csf, upper, true);
+    const double cell = o_.csf.cloth_resolution;
+    const Eigen::Vector2d origin = level.cloth.origin();
+    const int cols = level.cloth.cols(), rows = level.cloth.rows();
+    std::vector<std::int32_t> hits(static_cast<std::size_t>(std::max(cols, 1)) * std::max(rows, 1), 0);
+    auto cell_of = [&](std::size_t i) {
+      const int c = std::clamp(static_cast<int>((points_[i].x() - origin.x()) / cell), 0, cols - 1);
+      const int r = std::clamp(static_cast<int>((points_[i].y() - origin.y()) / cell), 0, rows - 1);
+      return r * cols + c;
+    };
+    std::vector<std::uint8_t> candidate(n, 0);
+    for (std::size_t i = 0; i < n && cols > 0; ++i) {
+      if (!upper[i].allFinite() || !level.surface[i] || level.distance[i] >= o_.surface_band ||
+          !flat(full.of_point[i], up) ||
+          roof_.SurfaceZAt(points_[i].x(), points_[i].y()) - points_[i].z() < o_.min_room_height) {
+        continue;
+      }
+      candidate[i] = 1;
+      ++hits[cell_of(i)];
+    }
+    // Cells well covered by candidates, grouped; a level is large and more than a strip wide.
+    const double expected = static_cast<double>(n) / std::max(1.0, static_cast<double>(cols) * rows);
+    std::vector<std::uint8_t> covered(hits.size(), 0);
+    for (std::size_t c = 0; c < hits.size(); ++c) covered[c] = hits[c] >= std::max(3.0, 0.1 * expected);
+    std::vector<Eigen::Vector2d> cells;
+    std::vector<int> cell_index;
+    for (int c = 0; c < static_cast<int>(covered.size()); ++c) {
+      if (covered[c]) cells.emplace_back(c % cols, c / cols), cell_index.push_back(c);
+    }
+    int groups = 0;
+    const std::vector<int> group = GridComponents(cells, 1.0, 1, &groups);
+    std::vector<int> interior(groups, 0);
+    for (std::size_t k = 0; k < cells.size(); ++k) {
+      const int c = cell_index[k], x = c % cols, y = c / cols;
+      const bool inner = x > 0 && y > 0 && x + 1 < cols && y + 1 < rows && covered[c - 1] && covered[c + 1] &&
+                         covered[c - cols] && covered[c + cols];
+      interior[group[k]] += inner;
+    }
+    std::vector<std::int32_t> keep(hits.size(), 0);
+    for (std::size_t k = 0; k < cells.size(); ++k) {
+      keep[cell_index[k]] = interior[group[k]] * cell * cell >= 0.5 * o_.csf.min_level_area;
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      if (candidate[i] && keep[cell_of(i)]) out_.label[i] = static_cast<std::uint8_t>(Label::kGround);
+    }
+  }
+
   // Roof: CSF on the flipped cloud, flat and well above the floor; its RANSAC plane normal
   // (pointing into the room) must be opposite the ground normal.
   for (std::size_t i = 0; i < n; ++i) {

@@ -31,8 +31,8 @@ struct SegmentOptions {
   double wall_gap = 0.4;                // m, gaps bridged when splitting a plane into instances
   double wall_max_thickness = 0.6;      // m, two parallel faces closer than this are one wall
   double wall_sample_radius = 1.5;      // m, RANSAC draws its 3 points within this radius
-  int ransac_iterations = 100;          // per plane (samples are local, so good ones are common)
-  int ransac_sample = 10000;            // voxels a plane hypothesis is scored on
+  int ransac_iterations = 200;          // per plane (samples are local, so good ones are common)
+  int ransac_sample = 20000;            // voxels a plane hypothesis is scored on
   int max_planes = 400;                 // upper bound of RANSAC rounds
   double cluster_tolerance = 0.2;       // m, Euclidean clustering distance
   int cluster_min_points = 20;          // voxels
@@ -43,6 +43,15 @@ struct SegmentOptions {
   double column_slice = 0.25;           // m, height slice of the vertical-occupancy grid
   void Check() const;                   // throws InputError naming the bad field
 };
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(SegmentOptions, csf, voxel_size, normal_neighbours,
+                                                surface_max_angle_deg, surface_band, roof_band,
+                                                roof_max_angle_deg, min_room_height, plane_distance,
+                                                normal_distance_weight, wall_normal_angle_deg,
+                                                wall_max_tilt_deg, wall_min_length, wall_min_height, wall_gap,
+                                                wall_max_thickness, wall_sample_radius, ransac_iterations,
+                                                ransac_sample, max_planes, cluster_tolerance,
+                                                cluster_min_points, column_min_height_ratio, column_max_width,
+                                                column_max_tilt_deg, column_cell, column_slice)
 
 // Cross-section of a column fitted on its points projected to the floor.
 struct ColumnSection {

@@ -109,8 +109,9 @@ double FeasibilityCost(const std::vector<Eigen::Vector3d>& q, double dt, const E
   static constexpr double kCoeff[3][4] = {{-1, 1, 0, 0}, {1, -2, 1, 0}, {-1, 3, -3, 1}};
   double cost = 0.0;
   const std::size_t n = q.size();
+  const double scales[3] = {1.0 / dt, 1.0 / (dt * dt), 1.0 / (dt * dt * dt)};
   for (int order = 0; order < 3; ++order) {
-    const double scale = 1.0 / std::pow(dt, order + 1);
+    const double scale = scales[order];
     for (std::size_t i = 0; i + order + 1 < n; ++i) {
       Eigen::Vector3d c = Eigen::Vector3d::Zero();
       for (int k = 0; k <= order + 1; ++k) c += kCoeff[order][k] * q[i + k];

@@ -89,6 +89,12 @@ bool TrajectoryOptimizer::PlanToGoal(const VoxelMap& map, const TrajectoryStart&
     }
   }
   bool ok = Plan(map, start, waypoints, trajectory, stats);
+  if (!ok && route.empty()) {
+    const auto t0 = Now();
+    const AStarResult found = global_astar_.Search(map, start.position, goal);
+    if (found.found) route = found.path;
+    global_ms += MillisecondsSince(t0);
+  }
   if (!ok && !route.empty()) {
     // Corners of the shortcut path cut too close: follow the full voxel path instead.
     const double first_ms = stats->t_generate_ms + stats->t_optimize_ms + stats->t_astar_ms;

@@ -29,11 +29,11 @@ struct TrajectoryOptions {
   LbfgsOptions lbfgs = Solver();
   AStarOptions astar = GuideSearch();  // guide paths need not be optimal: weighted A*
   void Check() const;
-  static LbfgsOptions Solver() {  // a replan needs millimetres, not machine precision
+  static LbfgsOptions Solver() {
     LbfgsOptions o;
-    o.max_iterations = 100;
-    o.gradient_tolerance = 1e-4;
-    o.cost_tolerance = 1e-6;
+    o.max_iterations = 200;
+    o.gradient_tolerance = 1e-5;
+    o.cost_tolerance = 1e-8;
     return o;
   }
   static AStarOptions GuideSearch() {

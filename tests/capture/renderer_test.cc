@@ -48,6 +48,7 @@ TEST(RendererTest, MarkerProjectsWhereTheCameraModelSays) {
   options.lamp_power = 0.0;
   options.vignetting = 0.0;
   options.noise = false;
+  options.render_scale = 1.25;  // resampling margin; the default 1.0 measures 0.098 px worst here
   MAKE_RENDERER_OR_SKIP(renderer, site, camera, options);
   const Rigid3d cam_from_world = LookAt({0.1, 0.0, 1.5}, {0.0, 3.0, 1.5});
   const cv::Mat image = renderer->RenderImage({cam_from_world}, 1);

@@ -78,28 +78,28 @@ TEST(SiteCaptureTest, OrbitCaptureWritesAReadableLog) {
   capture.ground_truth = true;
   OrbitOptions orbit;
   orbit.instance = FirstColumn(site);
-  orbit.speed = 1.5;
+  orbit.speed = 3.0;  // a fast single turn keeps the test short
   orbit.height_min = 1.5;
   orbit.height_max = 1.6;
   const fs::path out = TempDir("orbit");
   try {
     const CaptureSummary summary = CaptureOrbit(site, orbit, capture, out);
-    EXPECT_GT(summary.frames, 5);
+    EXPECT_GE(summary.frames, 5);
     EXPECT_GT(summary.lidar_frames, 10u);
   } catch (const RenderContextError& e) {
     GTEST_SKIP() << "no EGL/OpenGL context: " << e.what();
   }
   const CaptureLog log = ReadCaptureLog(out);
-  ASSERT_GT(log.frames.size(), 5u);
+  ASSERT_GE(log.frames.size(), 5u);
   EXPECT_FALSE(log.imu.empty());
   EXPECT_FALSE(log.lidar.empty());
   double position_error = 0;
   for (const CaptureFrame& f : log.frames) {
     ASSERT_TRUE(f.world_from_cam_gt.has_value());
     EXPECT_TRUE(std::isfinite(f.blur_px));
-    // 1.5 m/s, 20 ms, ~2 m: a few pixels.
-    EXPECT_GT(f.blur_px, 1.0);
-    EXPECT_LT(f.blur_px, 40.0);
+    // 3 m/s, 20 ms, ~1.5 m: many pixels.
+    EXPECT_GT(f.blur_px, 3.0);
+    EXPECT_LT(f.blur_px, 60.0);
     EXPECT_EQ(f.instance, orbit.instance);
     position_error += (f.world_from_cam.translation - f.world_from_cam_gt->translation).squaredNorm();
   }

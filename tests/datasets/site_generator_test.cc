@@ -90,6 +90,14 @@ TEST(SiteGenerator, PaperHallIs80x50x7WithExactly27Columns) {
       EXPECT_NEAR(i.bbox_max.z(), 7, 1e-5);
       EXPECT_GT(SignedVolume(site, i.id), 0) << "column " << i.id << " faces inwards";
     }
+    for (const SiteInstance& i : site.instances) {
+      // Walls, slabs, dock and ramp are closed and outward too: volume ~ their boxes.
+      const double v = SignedVolume(site, i.id);
+      EXPECT_GT(v, 0) << "instance " << i.id << " faces inwards";
+      if (i.label == Label::kWall) {
+        EXPECT_LE(v, i.size.prod() * 1.0001) << i.id;
+      }
+    }
     EXPECT_GT(round, 3);
     EXPECT_LT(round, 24);
     ExpectConsistent(site);
@@ -153,6 +161,32 @@ TEST(SiteGenerator, SameSeedSameSiteOtherSeedSameCharacter) {
     moved += (a.instances[i].centre - c.instances[i].centre).norm();
   }
   EXPECT_GT(moved, 1.0);
+}
+
+// Clutter standing on the floor keeps clear of every column, so an orbit at inspection
+// distance (about 2 m from the surface) never flies through a box or a machine.
+TEST(SiteGenerator, FloorClutterKeepsClearOfColumns) {
+  for (const std::string preset : {"paper", "small"}) {
+    for (int seed = 1; seed <= 3; ++seed) {
+      const Site site = GenerateSite(Options(preset, seed));
+      double nearest = 1e9;
+      const SiteMesh& m = site.mesh;
+      for (std::size_t f = 0; f < m.faces.size(); ++f) {
+        if (m.face_label[f] != static_cast<int>(Label::kOther)) continue;
+        for (int k = 0; k < 3; ++k) {
+          const Eigen::Vector3d v = m.vertices[m.faces[f][k]].cast<double>();
+          if (v.z() > 3.0 || v.x() < 0 || v.y() < 0) continue;  // overhead services, the door shutter
+          for (const SiteInstance& c : site.instances) {
+            if (c.label != Label::kColumn) continue;
+            const Eigen::Vector2d lo = c.bbox_min.head<2>(), hi = c.bbox_max.head<2>();
+            const Eigen::Vector2d d = (lo - v.head<2>()).cwiseMax(v.head<2>() - hi).cwiseMax(0.0);
+            nearest = std::min(nearest, d.norm());
+          }
+        }
+      }
+      EXPECT_GE(nearest, 2.4) << preset << " seed " << seed;
+    }
+  }
 }
 
 TEST(SiteGenerator, SmallAndTunnelPresets) {

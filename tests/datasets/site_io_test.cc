@@ -116,6 +116,10 @@ TEST_F(SiteIo, MalformedInputIsAnInputErrorNamingFileAndField) {
          "instance");
   expect(BreakAndRead([](const fs::path& d) { Replace(d / "site.json", "\"id\": 102", "\"id\": 101"); }), "site.json",
          "duplicate");
+  expect(BreakAndRead([](const fs::path& d) {
+           Replace(d / "site.json", "\"class\": \"column\"", "\"class\": \"wall\"");
+         }),
+         "mesh.ply", "label");
 }
 
 TEST_F(SiteIo, WriteReplacesAnExistingSiteAtomically) {

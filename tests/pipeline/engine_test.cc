@@ -26,8 +26,8 @@ void RegisterTestStages() {
   RegisterStageType({"write", 1, [](const StageContext& ctx) {
                        ++g_runs;
                        std::string text = ctx.params.value("text", "");
-                       for (const auto& [name, dir] : ctx.inputs) text += "+" + ReadTextFile(dir / "out.txt");
-                       for (const auto& [name, file] : ctx.files) text += "+" + ReadTextFile(file);
+                       for (const auto& [name, dir] : ctx.inputs) text.append("+").append(ReadTextFile(dir / "out.txt"));
+                       for (const auto& [name, file] : ctx.files) text.append("+").append(ReadTextFile(file));
                        WriteFileAtomic(ctx.out_dir / "out.txt", text);
                        return nlohmann::json{{"length", text.size()}};
                      }});

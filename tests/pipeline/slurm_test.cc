@@ -20,7 +20,7 @@ std::string g_self;
 void RegisterTestStages() {
   RegisterStageType({"write", 1, [](const StageContext& ctx) {
                        std::string text = ctx.params.value("text", "");
-                       for (const auto& [name, dir] : ctx.inputs) text += "+" + ReadTextFile(dir / "out.txt");
+                       for (const auto& [name, dir] : ctx.inputs) text.append("+").append(ReadTextFile(dir / "out.txt"));
                        WriteFileAtomic(ctx.out_dir / "out.txt", text);
                        return nlohmann::json::object();
                      }});

@@ -120,5 +120,30 @@ TEST(BundleAdjustment, RecoversPosesFromFiveCentimetreOneDegreePriors) {
   EXPECT_LT(result.reprojection.mean, 0.5);
 }
 
+TEST(BundleAdjustment, RefinesFocalAndDistortion) {
+  SyntheticSceneOptions o;
+  o.rings = 3;
+  o.cameras_per_ring = 30;
+  o.num_points = 800;
+  o.num_floor_points = 800;
+  o.position_noise = 0.01;
+  o.rotation_noise_deg = 0.2;
+  SyntheticScene scene = MakeSyntheticScene(o);
+  Reconstruction& rec = scene.reconstruction;
+  rec.camera.params[0] *= 1.01;  // fx
+  rec.camera.params[1] *= 1.01;  // fy
+  rec.camera.params[4] = -0.08;  // k1
+  PoseRefinementOptions options;
+  options.bundle_adjustment.prior_position_sigma = 0.01;
+  options.bundle_adjustment.prior_rotation_sigma_deg = 0.2;
+  options.bundle_adjustment.refine_focal = true;
+  options.bundle_adjustment.refine_distortion = true;
+  const PoseRefinementResult result = RefinePoses(options, rec);
+  EXPECT_NEAR(rec.camera.fx() / o.camera.fx(), 1.0, 2e-3);
+  EXPECT_NEAR(rec.camera.params[4], o.camera.params[4], 5e-3);
+  EXPECT_EQ(rec.camera.params[2], o.camera.params[2]);  // the principal point stayed fixed
+  EXPECT_LT(result.reprojection.mean, 0.5);
+}
+
 }  // namespace
 }  // namespace mavis

@@ -1,0 +1,69 @@
+#include <filesystem>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "datasets/tum.h"
+#include "flight/mission/plan_stage.h"
+
+namespace mavis {
+namespace {
+
+std::vector<SiteInstance> Instances() {
+  std::vector<SiteInstance> out(4);
+  out[0].id = 1, out[0].label = Label::kGround, out[0].bbox_max = Eigen::Vector3d(20, 20, 0.0);
+  out[1].id = 2, out[1].label = Label::kRoof, out[1].bbox_min = Eigen::Vector3d(-20, -20, 5.0);
+  out[2].id = 101, out[2].label = Label::kColumn, out[2].centre = Eigen::Vector3d(8, 0, 0),
+  out[2].size = Eigen::Vector3d(0.6, 0.6, 5);
+  out[3].id = 201, out[3].label = Label::kWall, out[3].centre = Eigen::Vector3d(0, 6, 2.5),
+  out[3].normal = Eigen::Vector3d(0, -1, 0), out[3].size = Eigen::Vector3d(8, 0.3, 5);
+  return out;
+}
+
+TEST(PlanStage, PlansEveryInstanceAndWritesPaths) {
+  const Camera camera = Camera::Pinhole(1280, 960, 900, 900, 640, 480);
+  PlanOptions options;
+  options.has_start = true;
+  options.start = Eigen::Vector3d(0, 0, 1.5);
+  // World model: the column's surface, so transit and Check&Replan see it.
+  std::vector<Eigen::Vector3d> points;
+  for (int k = 0; k <= 50; ++k)
+    for (int i = 0; i <= 6; ++i)
+      for (double y : {-0.3, 0.3}) points.emplace_back(7.7 + 0.1 * i, y, 0.1 * k), points.emplace_back(8 + y, -0.3 + 0.1 * i, 0.1 * k);
+  const VoxelMap world = BuildWorldModel(points, 0.1, 0.3);
+  const MissionPlan plan = PlanMission(Instances(), camera, {}, world, 0.0, 5.0, options);
+  ASSERT_EQ(plan.instances.size(), 2u);
+  EXPECT_NEAR(plan.h_min, 0.8, 1e-12);
+  EXPECT_NEAR(plan.h_max, 4.2, 1e-12);
+  // The wall is nearer the start than the column: visited first.
+  EXPECT_EQ(plan.instances[0].instance.id, 201);
+  for (const InstancePlan& p : plan.instances) {
+    EXPECT_FALSE(p.path.waypoints.empty());
+    for (const ScanWaypoint& w : p.path.waypoints) EXPECT_FALSE(world.Blocked(w.position));
+    EXPECT_TRUE(p.transit_found);
+  }
+  const std::filesystem::path out = std::filesystem::temp_directory_path() / "mavis_plan_stage_test";
+  std::filesystem::remove_all(out);
+  WritePlan(plan, camera, options, out);
+  const nlohmann::json j = nlohmann::json::parse(ReadTextFile(out / "plan.json"));
+  ASSERT_EQ(j["order"].size(), 2u);
+  EXPECT_EQ(j["order"][0]["id"], 201);
+  for (const auto& entry : j["order"]) {
+    const std::vector<TimedPose> poses = ReadTum(out / entry["path"].get<std::string>());
+    EXPECT_EQ(poses.size(), entry["waypoints"].get<std::size_t>());
+    // Timestamps advance at the scan speed.
+    EXPECT_NEAR(poses.back().timestamp * options.scan_speed, entry["scan_length"].get<double>(), 1e-6);
+  }
+  std::filesystem::remove_all(out);
+}
+
+TEST(PlanStage, RejectsAnEmptySafeBand) {
+  double lo, hi;
+  ScanPathOptions options;
+  EXPECT_THROW(SafeBand({}, 0.0, 1.0, options, &lo, &hi), InputError);
+}
+
+}  // namespace
+}  // namespace mavis
