@@ -67,7 +67,7 @@ nlohmann::json DemoConfig() {
           {"site", {{"preset", "small"}, {"seed", 1}}},
           {"instances", {{"classes", {"column"}}, {"max", 1}}},
           {"capture", {{"width", 640}, {"height", 480}}},
-          {"splat", {{"iterations", 2000}}}};
+          {"splat", {{"iterations", 1000}, {"downscale", 2}}}};
 }
 
 nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const fs::path& config_dir) {
