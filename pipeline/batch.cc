@@ -66,7 +66,8 @@ nlohmann::json DemoConfig() {
   return {{"name", "demo"},
           {"site", {{"preset", "small"}, {"seed", 1}}},
           {"instances", {{"classes", {"column"}}, {"max", 1}}},
-          {"capture", {{"width", 640}, {"height", 480}}},
+          // One frame a second along a 0.5 m/s orbit: about a minute of flight, tens of frames.
+          {"capture", {{"width", 640}, {"height", 480}, {"fps", 1.0}}},
           {"splat", {{"iterations", 1000}, {"downscale", 2}}}};
 }
 
