@@ -17,6 +17,7 @@
 #include "core/fs.h"
 #include "core/parallel.h"
 #include "datasets/site_generator.h"
+#include "benchmarks/machine.h"
 
 namespace {
 
@@ -30,16 +31,6 @@ double CpuSeconds() {
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
-std::string Command(const char* cmd) {
-  std::string out;
-  if (FILE* pipe = popen(cmd, "r")) {
-    char buffer[256];
-    while (std::fgets(buffer, sizeof(buffer), pipe)) out += buffer;
-    pclose(pipe);
-  }
-  while (!out.empty() && (out.back() == '\n' || out.back() == ' ')) out.pop_back();
-  return out;
-}
 
 }  // namespace
 
@@ -63,9 +54,9 @@ int main(int argc, char** argv) {
   }
   // llvmpipe's rasteriser threads: the camera figure is for two cores.
   setenv("LP_NUM_THREADS", "2", 0);
-  nlohmann::json result = {{"machine", {{"cpu", Command("lscpu | sed -n 's/^Model name: *//p'")},
-                                        {"cores", Command("nproc")},
-                                        {"load_average_at_start", Command("cut -d' ' -f1-3 /proc/loadavg")}}},
+  nlohmann::json result = {{"machine", {{"cpu", CpuModel()},
+                                        {"cores", Shell("nproc")},
+                                        {"load_average_at_start", LoadAverage()}}},
                            {"preset", preset}};
   SiteOptions site_options;
   site_options.preset = preset;
@@ -158,7 +149,7 @@ int main(int argc, char** argv) {
                         {"final_drift", r.final_drift}};
     std::printf("survey: %.0f s for %.0f s of flight, %zu map points\n", seconds, r.seconds_flown, r.map.size());
   }
-  result["load_average_at_end"] = Command("cut -d' ' -f1-3 /proc/loadavg");
+  result["load_average_at_end"] = LoadAverage();
   std::filesystem::create_directories(std::filesystem::path(out).parent_path());
   WriteFileAtomic(out, result.dump(2) + "\n");
   std::printf("wrote %s\n", out.c_str());

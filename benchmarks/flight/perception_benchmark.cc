@@ -20,6 +20,7 @@
 #include "datasets/point_cloud.h"
 #include "datasets/site_generator.h"
 #include "flight/perception/segment.h"
+#include "benchmarks/machine.h"
 
 namespace mavis {
 namespace {
@@ -27,16 +28,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-std::string Shell(const char* command) {
-  std::string out;
-  if (FILE* pipe = popen(command, "r")) {
-    std::array<char, 256> buffer;
-    while (fgets(buffer.data(), buffer.size(), pipe)) out += buffer.data();
-    pclose(pipe);
-  }
-  while (!out.empty() && (out.back() == '\n' || out.back() == ' ')) out.pop_back();
-  return out;
-}
 
 // The site's surfaces sampled like a 5 cm voxel map (400 points/m^2), 2 cm Gaussian noise.
 LabelledCloud PaperMap(int seed, double density) {
@@ -109,9 +100,9 @@ int main(int argc, char** argv) {
     else if (a == "--save-map" && i + 1 < argc) save_map = argv[++i];
   }
   nlohmann::json result;
-  result["machine"] = {{"cpu", Shell("lscpu | sed -n 's/^Model name: *//p'")},
+  result["machine"] = {{"cpu", CpuModel()},
                        {"cores", Shell("nproc")},
-                       {"load_average", Shell("cut -d' ' -f1-3 /proc/loadavg")}};
+                       {"load_average", LoadAverage()}};
   result["command"] = "build/benchmarks/flight/perception_benchmark --out benchmarks/results/perception.json";
   SetNumThreads(2);
   const SegmentOptions options;

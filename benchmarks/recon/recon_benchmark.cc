@@ -12,6 +12,7 @@
 #include "core/fs.h"
 #include "recon/pose_refinement.h"
 #include "recon/synthetic.h"
+#include "benchmarks/machine.h"
 
 namespace mavis {
 namespace {
@@ -32,14 +33,6 @@ nlohmann::json PoseErrors(const Reconstruction& rec, const std::vector<Rigid3d>&
           {"median_deg", Percentile(d, 0.5)}, {"p95_deg", Percentile(d, 0.95)}};
 }
 
-std::string CpuModel() {
-  std::ifstream in("/proc/cpuinfo");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
-  }
-  return "unknown";
-}
 
 }  // namespace
 }  // namespace mavis

@@ -17,20 +17,11 @@
 #include "splatting/adam.h"
 #include "splatting/loss.h"
 #include "splatting/rasterizer.h"
+#include "benchmarks/machine.h"
 
 namespace mavis {
 namespace {
 
-std::string Shell(const char* command) {
-  std::string out;
-  if (FILE* p = popen(command, "r")) {
-    char buf[256];
-    while (fgets(buf, sizeof(buf), p)) out += buf;
-    pclose(p);
-  }
-  while (!out.empty() && (out.back() == '\n' || out.back() == ' ')) out.pop_back();
-  return out;
-}
 
 // A trained-looking object: Gaussians filling a ball of radius 1 with scales that shrink as the
 // count grows (constant coverage), seen from 3 m by a 640 x 480 camera with f = 600 px.
@@ -152,9 +143,9 @@ BENCHMARK(BM_TrainStep)->Apply(Args);
 
 int main(int argc, char** argv) {
   benchmark::Initialize(&argc, argv);
-  benchmark::AddCustomContext("cpu", mavis::Shell("lscpu | sed -n 's/^Model name: *//p'"));
+  benchmark::AddCustomContext("cpu", mavis::CpuModel());
   benchmark::AddCustomContext("cores", mavis::Shell("nproc"));
-  benchmark::AddCustomContext("load_average", mavis::Shell("cut -d' ' -f1-3 /proc/loadavg"));
+  benchmark::AddCustomContext("load_average", mavis::LoadAverage());
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
   return 0;
