@@ -13,7 +13,7 @@ DEBIAN_PACKAGES = g++ cmake make ccache pkg-config \
   libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri \
   libgtest-dev libgmock-dev libbenchmark-dev
 # Peers the benchmarks compare against (not needed for build or tests).
-BENCH_PACKAGES = colmap libompl-dev python3-numpy python3-scipy python3-pil
+BENCH_PACKAGES = libompl-dev python3-numpy python3-scipy python3-pil python3-opencv
 
 .PHONY: all deps bench-deps build test test-fast demo bench clean
 
@@ -41,8 +41,8 @@ test-fast: build
 demo: build
 	$(BUILD)/mavis demo --work work/demo
 
-bench: build bench-deps
-	benchmarks/run-all
+bench: bench-deps build
+	benchmarks/run-all $(BUILD)
 
 clean:
 	rm -rf $(BUILD)

@@ -1,6 +1,7 @@
 // Pipeline commands: demo, run, status, and stage-run (one stage, as a cluster job runs it).
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <iostream>
 
@@ -64,12 +65,20 @@ void RunConfig(const nlohmann::json& config, const fs::path& config_dir, const R
               result.stages.size() - cached, result.report.string().c_str());
 }
 
+// Up to four scalar metrics, the ones users look for first (PSNR, kept frames, ...) leading.
 std::string MetricsSummary(const nlohmann::json& manifest) {
   std::string out;
   if (!manifest.contains("metrics")) return out;
+  const nlohmann::json& metrics = manifest["metrics"];
+  std::vector<std::string> names = {"psnr", "psnr_masked", "ssim", "gaussians", "kept", "dropped", "frames", "map_points"};
+  for (const auto& [name, value] : metrics.items()) {
+    if (std::find(names.begin(), names.end(), name) == names.end()) names.push_back(name);
+  }
   int shown = 0;
-  for (const auto& [name, value] : manifest["metrics"].items()) {
-    if (!value.is_number() && !value.is_boolean()) continue;
+  for (const auto& name : names) {
+    if (!metrics.contains(name)) continue;
+    const nlohmann::json& value = metrics[name];
+    if (!value.is_number()) continue;
     if (shown++ == 4) break;
     out += (out.empty() ? "" : " ") + name + "=" +
            (value.is_number_float() ? fmt::format("{:.4g}", value.get<double>()) : value.dump());
