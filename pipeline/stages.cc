@@ -1,10 +1,6 @@
 // The stage types of a batch: thin wrappers that turn a StageContext into module calls.
 #include <filesystem>
 #include <mutex>
-#include <set>
-
-#include <opencv2/imgproc.hpp>
-#include <spdlog/spdlog.h>
 
 #include "capture/scripted_capture.h"
 #include "capture/survey.h"
