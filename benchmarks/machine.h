@@ -4,9 +4,6 @@
 #include <cstdio>
 #include <fstream>
 #include <string>
-#include <thread>
-
-#include <nlohmann/json.hpp>
 
 namespace mavis {
 

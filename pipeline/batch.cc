@@ -73,9 +73,9 @@ nlohmann::json DemoConfig() {
 
 nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const fs::path& config_dir) {
   MAVIS_CHECK_INPUT(config.is_object(), "batch config must be a mapping of stage names to options");
+  std::string known;
+  for (const auto& k : kKeys) known += (known.empty() ? "" : ", ") + k;
   for (const auto& [key, value] : config.items()) {
-    std::string known;
-    for (const auto& k : kKeys) known += (known.empty() ? "" : ", ") + k;
     MAVIS_CHECK_INPUT(kKeys.count(key), "batch config: unknown key '{}' (known: {})", key, known);
     MAVIS_CHECK_INPUT(key == "name" || value.is_object() || value.is_null(), "batch config: '{}' must be a mapping",
                       key);

@@ -13,26 +13,19 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "tests/pipeline/test_stages.h"
 
 namespace mavis {
 namespace {
 namespace fs = std::filesystem;
 
-std::atomic<int> g_runs{0};
+using test::g_stage_runs;
 
-// Test stage types: "write" copies its parameter text (and its input's text) to out.txt;
-// "slow" writes a file, then sleeps for params.seconds before finishing.
+// Test stage types: "write" (test_stages.h); "slow" writes a file, then sleeps for params.seconds before finishing.
 void RegisterTestStages() {
-  RegisterStageType({"write", 1, [](const StageContext& ctx) {
-                       ++g_runs;
-                       std::string text = ctx.params.value("text", "");
-                       for (const auto& [name, dir] : ctx.inputs) text.append("+").append(ReadTextFile(dir / "out.txt"));
-                       for (const auto& [name, file] : ctx.files) text.append("+").append(ReadTextFile(file));
-                       WriteFileAtomic(ctx.out_dir / "out.txt", text);
-                       return nlohmann::json{{"length", text.size()}};
-                     }});
+  test::RegisterWriteStage();
   RegisterStageType({"slow", 1, [](const StageContext& ctx) {
-                       ++g_runs;
+                       ++g_stage_runs;
                        WriteFileAtomic(ctx.out_dir / "partial.txt", "half");
                        const auto start = std::chrono::steady_clock::now();
                        std::this_thread::sleep_for(std::chrono::duration<double>(ctx.params.value("seconds", 0.0)));
@@ -79,25 +72,25 @@ class Engine : public ::testing::Test {
 };
 
 TEST_F(Engine, SecondRunIsCachedAndKeysFollowInputs) {
-  g_runs = 0;
+  g_stage_runs = 0;
   auto first = Run(Chain("x"));
   ASSERT_EQ(first.size(), 2u);
   EXPECT_FALSE(first[0].cached);
   EXPECT_EQ(ReadTextFile(first[1].dir / "out.txt"), "b+x");
   EXPECT_EQ(first[1].manifest["inputs"]["in"]["key"], first[0].key);
   EXPECT_EQ(first[0].manifest["metrics"]["length"], 1);
-  EXPECT_EQ(g_runs, 2);
+  EXPECT_EQ(g_stage_runs, 2);
 
   auto second = Run(Chain("x"));
   EXPECT_TRUE(second[0].cached && second[1].cached);
-  EXPECT_EQ(g_runs, 2);
+  EXPECT_EQ(g_stage_runs, 2);
   EXPECT_EQ(second[1].key, first[1].key);
 
   // A changed parameter upstream changes both keys; the status shows the old ones stale.
   auto changed = Run(Chain("y"));
   EXPECT_NE(changed[0].key, first[0].key);
   EXPECT_NE(changed[1].key, first[1].key);
-  EXPECT_EQ(g_runs, 4);
+  EXPECT_EQ(g_stage_runs, 4);
 }
 
 TEST_F(Engine, StatusReportsCachedStaleAndMissing) {
@@ -119,13 +112,13 @@ TEST_F(Engine, StatusReportsCachedStaleAndMissing) {
 }
 
 TEST_F(Engine, ForceRedoesOneStage) {
-  g_runs = 0;
+  g_stage_runs = 0;
   Run(Chain("x"));
   options_.force = {"a"};
   auto again = Run(Chain("x"));
   EXPECT_FALSE(again[0].cached);
   EXPECT_TRUE(again[1].cached);
-  EXPECT_EQ(g_runs, 3);
+  EXPECT_EQ(g_stage_runs, 3);
 }
 
 TEST_F(Engine, FailureStopsDependentsOnlyAndWritesNothing) {

@@ -8,6 +8,7 @@
 #include <gtest/gtest.h>
 
 #include "core/fs.h"
+#include "tests/pipeline/test_stages.h"
 #include "pipeline/engine.h"
 #include "pipeline/slurm.h"
 
@@ -17,14 +18,6 @@ namespace fs = std::filesystem;
 
 std::string g_self;
 
-void RegisterTestStages() {
-  RegisterStageType({"write", 1, [](const StageContext& ctx) {
-                       std::string text = ctx.params.value("text", "");
-                       for (const auto& [name, dir] : ctx.inputs) text.append("+").append(ReadTextFile(dir / "out.txt"));
-                       WriteFileAtomic(ctx.out_dir / "out.txt", text);
-                       return nlohmann::json::object();
-                     }});
-}
 
 TEST(Slurm, SubmitsWithDependenciesAndCollectsOutputs) {
   const fs::path root = fs::temp_directory_path() / "mavis_slurm_test";
@@ -61,7 +54,7 @@ TEST(Slurm, SubmitsWithDependenciesAndCollectsOutputs) {
 }  // namespace mavis
 
 int main(int argc, char** argv) {
-  mavis::RegisterTestStages();
+  mavis::test::RegisterWriteStage();
   mavis::g_self = std::filesystem::canonical("/proc/self/exe").string();
   // As the job script calls it: slurm_test --threads N stage-run --work W --stage ID
   if (argc >= 8 && std::string(argv[3]) == "stage-run") {
