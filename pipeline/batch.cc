@@ -15,7 +15,15 @@ namespace fs = std::filesystem;
 
 // Top-level keys of a batch config; each stage key holds that stage's options.
 const std::set<std::string> kKeys = {"name", "site", "survey", "segment", "instances", "orbit",
-                                     "capture", "triage", "refine", "splat"};
+                                     "capture", "log", "triage", "refine", "splat"};
+// Keys of `log`, the post-flight source: a capture log (e.g. from `mavis import`) and what to model in it.
+const std::set<std::string> kLogKeys = {"path", "instances", "map", "site"};
+
+std::string Joined(const std::set<std::string>& keys) {
+  std::string out;
+  for (const auto& k : keys) out += (out.empty() ? "" : ", ") + k;
+  return out;
+}
 
 nlohmann::json ReadJson(const fs::path& path) { return nlohmann::json::parse(ReadTextFile(path)); }
 
@@ -24,13 +32,32 @@ struct Selected {
   int site_instance = -1;   // the site's instance it matches (the orbit flies around it)
 };
 
+bool WantedClass(const nlohmann::json& config, const std::string& cls) {
+  const auto classes = config["instances"]["classes"].get<std::vector<std::string>>();
+  return std::find(classes.begin(), classes.end(), cls) != classes.end();
+}
+
+// Post-flight batches: the instances of the given instances.json of the chosen classes.
+std::vector<Selected> SelectLogInstances(const nlohmann::json& config, const fs::path& instances_file) {
+  const int max = config["instances"]["max"].get<int>();
+  std::vector<Selected> out;
+  const nlohmann::json file = ReadJson(instances_file);
+  MAVIS_CHECK_INPUT(file.contains("instances") && file["instances"].is_array(), "{}: missing array 'instances'",
+                    instances_file.string());
+  for (const auto& j : file["instances"]) {
+    InstanceFromJson(j, instances_file.string());  // checks the fields the later stages read
+    if (!WantedClass(config, j.value("class", ""))) continue;
+    out.push_back({j, -1});
+    if (max > 0 && static_cast<int>(out.size()) >= max) break;
+  }
+  return out;
+}
+
 // Matches each detected instance to the nearest site instance of the same class: the
 // scripted orbit captures need the site's id (the autonomous flight would not).
 std::vector<Selected> SelectInstances(const nlohmann::json& config, const fs::path& segment_dir,
                                       const fs::path& site_dir) {
-  const nlohmann::json& sel = config["instances"];
-  const auto classes = sel["classes"].get<std::vector<std::string>>();
-  const int max = sel["max"].get<int>();
+  const int max = config["instances"]["max"].get<int>();
   std::vector<SiteInstance> truth;
   const nlohmann::json site = ReadJson(site_dir / "site.json");
   for (const auto& j : site.at("instances")) truth.push_back(InstanceFromJson(j, "site.json"));
@@ -39,7 +66,7 @@ std::vector<Selected> SelectInstances(const nlohmann::json& config, const fs::pa
   for (const auto& j : detected.at("instances")) {
     const SiteInstance found = InstanceFromJson(j, "instances.json");
     const std::string cls = j.value("class", "");
-    if (std::find(classes.begin(), classes.end(), cls) == classes.end()) continue;
+    if (!WantedClass(config, cls)) continue;
     const SiteInstance* best = nullptr;
     double best_d = 1.0;  // metres
     for (const auto& t : truth) {
@@ -73,8 +100,7 @@ nlohmann::json DemoConfig() {
 
 nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const fs::path& config_dir) {
   MAVIS_CHECK_INPUT(config.is_object(), "batch config must be a mapping of stage names to options");
-  std::string known;
-  for (const auto& k : kKeys) known += (known.empty() ? "" : ", ") + k;
+  const std::string known = Joined(kKeys);
   for (const auto& [key, value] : config.items()) {
     MAVIS_CHECK_INPUT(kKeys.count(key), "batch config: unknown key '{}' (known: {})", key, known);
     MAVIS_CHECK_INPUT(key == "name" || value.is_object() || value.is_null(), "batch config: '{}' must be a mapping",
@@ -91,6 +117,24 @@ nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const fs::path
     MAVIS_CHECK_INPUT(fs::is_directory(p), "batch config: site.path '{}' is not a folder", p.string());
     out["site"] = {{"path", fs::absolute(p).lexically_normal().string()}};
   }
+  if (!out["log"].empty()) {
+    nlohmann::json& log = out["log"];
+    for (const auto& [key, value] : log.items()) {
+      MAVIS_CHECK_INPUT(kLogKeys.count(key), "batch config: log: unknown key '{}' (known: {})", key,
+                        Joined(kLogKeys));
+      MAVIS_CHECK_INPUT(value.is_string(), "batch config: log.{} must be a path, got {}", key, value.dump());
+    }
+    for (const char* key : {"path", "instances"})
+      MAVIS_CHECK_INPUT(log.contains(key), "batch config: log.{} is required for a post-flight batch", key);
+    for (const char* key : {"site", "survey", "segment", "orbit", "capture"})
+      MAVIS_CHECK_INPUT(out[key].empty(), "batch config: '{}' has no effect with 'log' (the flight is given)", key);
+    for (auto& [key, value] : log.items()) {
+      fs::path p = value.get<std::string>();
+      if (p.is_relative()) p = config_dir / p;
+      MAVIS_CHECK_INPUT(fs::exists(p), "batch config: log.{} '{}' does not exist", key, p.string());
+      value = fs::absolute(p).lexically_normal().string();
+    }
+  }
   nlohmann::json& sel = out["instances"];
   if (!sel.contains("classes")) sel["classes"] = {"column", "wall"};
   if (!sel.contains("max")) sel["max"] = 0;
@@ -104,13 +148,63 @@ nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const fs::path
   return out;
 }
 
+namespace {
+
+// triage → refine → splat per instance on one capture log, for a post-flight batch.
+void AddReconstruction(const nlohmann::json& config, const std::vector<Selected>& selected, std::vector<StageSpec>* specs) {
+  const nlohmann::json& log = config["log"];
+  nlohmann::json instances = nlohmann::json::array();
+  for (const auto& s : selected) instances.push_back(s.instance);
+  specs->push_back({"triage", "triage", {{"triage", config["triage"]}}, {}, {{"log", log["path"].get<std::string>()}}});
+  StageSpec refine{"refine", "refine", {{"refine", config["refine"]}, {"instances", instances}}, {{"triage", "triage"}},
+                   {{"log", log["path"].get<std::string>()}}};
+  for (const char* key : {"map", "site"})
+    if (log.contains(key)) refine.files[key] = log[key].get<std::string>();
+  specs->push_back(refine);
+}
+
+// One splat stage per instance on the views of the refine stage `refine_id`.
+void AddSplat(const nlohmann::json& config, const Selected& s, const std::string& refine_id, std::vector<StageSpec>* specs) {
+  nlohmann::json splat = config["splat"];
+  const int downscale = splat.value("downscale", 1);
+  splat.erase("downscale");
+  specs->push_back({"splat/" + std::to_string(s.instance.at("id").get<int>()),
+                    "splat",
+                    {{"splat", splat}, {"instance", s.instance}, {"downscale", downscale}},
+                    {{"refine", refine_id}},
+                    {}});
+}
+
+}  // namespace
+
 BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_dir, const RunOptions& options,
                      Executor& executor) {
   RegisterBuiltinStages();
   const nlohmann::json config = NormalizeBatchConfig(raw_config, config_dir);
+  CheckBatchOptions(config);
+  std::vector<StageSpec> specs;
+  std::vector<Selected> selected;
+  const auto add_report = [&](BatchResult* result) {
+    StageSpec report{"report", "report", {}, {}, {}};
+    for (const auto& s : specs) report.deps[s.id] = s.id;
+    specs.push_back(report);
+    result->stages = RunStages(specs, options, executor);
+    result->report = result->stages.back().dir / "index.html";
+  };
+  BatchResult result;
+
+  if (!config["log"].empty()) {
+    // A post-flight batch: the flight happened, the instances are known.
+    selected = SelectLogInstances(config, config["log"]["instances"].get<std::string>());
+    MAVIS_CHECK_INPUT(!selected.empty(), "{}: no instance of the classes {} to model",
+                      config["log"]["instances"].get<std::string>(), config["instances"]["classes"].dump());
+    AddReconstruction(config, selected, &specs);
+    for (const auto& s : selected) AddSplat(config, s, "refine", &specs);
+    add_report(&result);
+    return result;
+  }
 
   // Phase 1: the building and its map, then what the drone would inspect.
-  std::vector<StageSpec> specs;
   StageSpec site{"site", "site", {}, {}, {}};
   if (config["site"].contains("path")) site.files["site"] = config["site"]["path"].get<std::string>();
   else site.params = {{"site", config["site"]}};
@@ -123,11 +217,9 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
   const auto dir_of = [&](const std::string& id) {
     return std::find_if(phase1.begin(), phase1.end(), [&](const StageOutcome& o) { return o.id == id; })->dir;
   };
-  const auto selected = SelectInstances(config, dir_of("segment"), dir_of("site") / "site");
+  selected = SelectInstances(config, dir_of("segment"), dir_of("site") / "site");
   MAVIS_CHECK_INPUT(!selected.empty(), "segmentation found no instance of the classes {} to inspect",
                     config["instances"]["classes"].dump());
-  StageSpec report{"report", "report", {}, {}, {}};
-  for (const auto& s : specs) report.deps[s.id] = s.id;
   for (const auto& s : selected) {
     const std::string n = std::to_string(s.instance.at("id").get<int>());
     nlohmann::json orbit = config["orbit"];
@@ -136,23 +228,12 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
     specs.push_back({"triage/" + n, "triage", {{"triage", config["triage"]}}, {{"capture", "capture/" + n}}, {}});
     specs.push_back({"refine/" + n,
                      "refine",
-                     {{"refine", config["refine"]}, {"instance", s.instance}},
+                     {{"refine", config["refine"]}, {"instances", {s.instance}}},
                      {{"site", "site"}, {"survey", "survey"}, {"capture", "capture/" + n}, {"triage", "triage/" + n}},
                      {}});
-    nlohmann::json splat = config["splat"];
-    const int downscale = splat.value("downscale", 1);
-    splat.erase("downscale");
-    specs.push_back({"splat/" + n,
-                     "splat",
-                     {{"splat", splat}, {"instance", s.instance}, {"downscale", downscale}},
-                     {{"refine", "refine/" + n}},
-                     {}});
-    for (const char* type : {"capture/", "triage/", "refine/", "splat/"}) report.deps[type + n] = type + n;
+    AddSplat(config, s, "refine/" + n, &specs);
   }
-  specs.push_back(report);
-  BatchResult result;
-  result.stages = RunStages(specs, options, executor);
-  result.report = result.stages.back().dir / "index.html";
+  add_report(&result);
   return result;
 }
 

@@ -23,6 +23,10 @@ struct BatchResult {
   std::filesystem::path report;  // report/index.html of the report stage
 };
 
+// Parses every stage's options of a normalized config (unknown keys, values out of range),
+// so a typo stops the batch before any work; throws InputError naming the key.
+void CheckBatchOptions(const nlohmann::json& config);
+
 // Registers the stage types of every module (idempotent).
 void RegisterBuiltinStages();
 

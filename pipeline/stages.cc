@@ -22,17 +22,46 @@ namespace mavis {
 namespace {
 namespace fs = std::filesystem;
 
-// Options of a stage from its parameters: defaults for absent keys, then Check().
+// Throws naming the first key of `given` (at any depth) that `known` lacks: the option
+// structs read only the keys they know, so a misspelt option would be silently ignored.
+void CheckKnownKeys(const nlohmann::json& given, const nlohmann::json& known, const std::string& where) {
+  // An empty object is a map with user-chosen keys, not a struct.
+  if (!given.is_object() || !known.is_object() || known.empty()) return;
+  for (const auto& [key, value] : given.items()) {
+    if (!known.contains(key)) {
+      std::string names;
+      for (const auto& [k, v] : known.items()) names += (names.empty() ? "" : ", ") + k;
+      ThrowInput("{}: unknown option '{}' (known: {})", where, key, names);
+    }
+    CheckKnownKeys(value, known.at(key), where + "." + key);
+  }
+}
+
+// Options from their JSON (absent: defaults), unknown keys refused, then Check().
 template <typename T>
-T OptionsFrom(const StageContext& ctx, const std::string& key) {
+T ParseOptions(const nlohmann::json* json, const std::string& where) {
   T options;
   try {
-    if (ctx.params.contains(key)) options = ctx.params.at(key).get<T>();
+    if (json != nullptr && !json->is_null()) {
+      CheckKnownKeys(*json, nlohmann::json(options), where);
+      options = json->get<T>();
+    }
   } catch (const nlohmann::json::exception& e) {
-    ThrowInput("stage {}: parameter '{}': {}", ctx.stage_id, key, e.what());
+    ThrowInput("{}: {}", where, e.what());
   }
   options.Check();
   return options;
+}
+
+template <typename T>
+T OptionsFrom(const StageContext& ctx, const std::string& key) {
+  return ParseOptions<T>(ctx.params.contains(key) ? &ctx.params.at(key) : nullptr,
+                         fmt::format("stage {}: {}", ctx.stage_id, key));
+}
+
+// The capture log a stage reads: a user's folder (post-flight batch) or a capture stage's.
+fs::path LogDir(const StageContext& ctx) {
+  return ctx.files.count("log") ? ctx.files.at("log") : ctx.inputs.at("capture") / "log";
 }
 
 fs::path SiteDir(const StageContext& ctx) { return ctx.inputs.at("site") / "site"; }
@@ -86,17 +115,31 @@ nlohmann::json RunCaptureStage(const StageContext& ctx) {
 }
 
 nlohmann::json RunTriageStage(const StageContext& ctx) {
-  return RunTriage(OptionsFrom<TriageOptions>(ctx, "triage"), ctx.inputs.at("capture") / "log", ctx.out_dir);
+  return RunTriage(OptionsFrom<TriageOptions>(ctx, "triage"), LogDir(ctx), ctx.out_dir);
 }
 
 nlohmann::json RunRefineStage(const StageContext& ctx) {
   RefineOptions options = OptionsFrom<RefineOptions>(ctx, "refine");
-  options.site = SiteDir(ctx);
-  options.map = ctx.inputs.at("survey") / "map.ply";
+  // Occluders and initialisation points: the simulated site and survey map, or the user's.
+  if (ctx.inputs.count("site")) options.site = SiteDir(ctx);
+  if (ctx.files.count("site")) options.site = ctx.files.at("site");
+  if (ctx.inputs.count("survey")) options.map = ctx.inputs.at("survey") / "map.ply";
+  if (ctx.files.count("map")) options.map = ctx.files.at("map");
   const fs::path keep = ctx.inputs.at("triage") / "keep.txt";
-  const fs::path instances = ctx.out_dir / "instance.json";
-  WriteFileAtomic(instances, nlohmann::json{{"instances", {ctx.params.at("instance")}}}.dump(2));
-  return RunRefine(options, ctx.inputs.at("capture") / "log", &keep, &instances, ctx.out_dir);
+  // RunRefine replaces out_dir when it commits, so its instances input lives beside it.
+  const std::string instances_json = nlohmann::json{{"instances", ctx.params.at("instances")}}.dump(2);
+  const fs::path instances = TemporarySibling(ctx.out_dir);
+  WriteFileAtomic(instances, instances_json);
+  nlohmann::json metrics;
+  try {
+    metrics = RunRefine(options, LogDir(ctx), &keep, &instances, ctx.out_dir);
+  } catch (...) {
+    fs::remove(instances);
+    throw;
+  }
+  fs::remove(instances);
+  WriteFileAtomic(ctx.out_dir / "instances.json", instances_json);
+  return metrics;
 }
 
 nlohmann::json RunSplatStage(const StageContext& ctx) {
@@ -115,6 +158,26 @@ nlohmann::json RunSplatStage(const StageContext& ctx) {
 }
 
 }  // namespace
+
+void CheckBatchOptions(const nlohmann::json& config) {
+  const auto check = [&]<typename T>(const char* key, T*) {
+    ParseOptions<T>(&config.at(key), fmt::format("batch config: {}", key));
+  };
+  if (!config["site"].contains("path")) check("site", static_cast<SiteOptions*>(nullptr));
+  check("survey", static_cast<SurveyOptions*>(nullptr));
+  check("segment", static_cast<SegmentOptions*>(nullptr));
+  check("orbit", static_cast<OrbitOptions*>(nullptr));
+  check("capture", static_cast<CaptureOptions*>(nullptr));
+  check("triage", static_cast<TriageOptions*>(nullptr));
+  check("refine", static_cast<RefineOptions*>(nullptr));
+  // `downscale` is the batch's own splat key, passed to the data loader.
+  nlohmann::json known = SplatOptions{};
+  known["downscale"] = 1;
+  CheckKnownKeys(config.at("splat"), known, "batch config: splat");
+  nlohmann::json splat = config.at("splat");
+  splat.erase("downscale");
+  ParseOptions<SplatOptions>(&splat, "batch config: splat");
+}
 
 void RegisterBuiltinStages() {
   static std::once_flag once;

@@ -1,0 +1,79 @@
+// Batch configs: defaults, the post-flight `log` source, and option typos caught before any work.
+#include "pipeline/batch.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+
+namespace mavis {
+namespace {
+namespace fs = std::filesystem;
+
+std::string ErrorOf(const std::function<void()>& fn) {
+  try {
+    fn();
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+class BatchConfig : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("mavis_batch_test_" + std::to_string(::getpid()));
+    fs::create_directories(dir_ / "flight");
+    std::ofstream(dir_ / "instances.json") << R"({"instances": []})";
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  fs::path dir_;
+};
+
+TEST_F(BatchConfig, FillsDefaults) {
+  const auto c = NormalizeBatchConfig(nlohmann::json::object(), dir_);
+  EXPECT_EQ(c["name"], "batch");
+  EXPECT_EQ(c["instances"]["classes"], nlohmann::json({"column", "wall"}));
+  EXPECT_EQ(c["instances"]["max"], 0);
+  EXPECT_TRUE(c["log"].empty());
+  EXPECT_NO_THROW(CheckBatchOptions(c));
+}
+
+TEST_F(BatchConfig, LogPathsResolveAgainstTheConfigFolder) {
+  const auto c = NormalizeBatchConfig({{"log", {{"path", "flight"}, {"instances", "instances.json"}}}}, dir_);
+  EXPECT_EQ(fs::path(c["log"]["path"].get<std::string>()), (dir_ / "flight").lexically_normal());
+  EXPECT_EQ(fs::path(c["log"]["instances"].get<std::string>()), (dir_ / "instances.json").lexically_normal());
+}
+
+TEST_F(BatchConfig, LogErrorsNameTheKey) {
+  EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"log", {{"path", "flight"}}}}, dir_); }).find("log.instances is required"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"log", {{"path", "nowhere"}, {"instances", "instances.json"}}}}, dir_); })
+                .find("log.path"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] {
+              NormalizeBatchConfig({{"log", {{"path", "flight"}, {"instances", "instances.json"}, {"mpa", "x"}}}}, dir_);
+            }).find("unknown key 'mpa'"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] {
+              NormalizeBatchConfig(
+                  {{"log", {{"path", "flight"}, {"instances", "instances.json"}}}, {"site", {{"preset", "small"}}}}, dir_);
+            }).find("'site' has no effect"),
+            std::string::npos);
+}
+
+TEST_F(BatchConfig, OptionTyposStopTheBatchBeforeAnyWork) {
+  const auto check = [&](const nlohmann::json& config) {
+    return ErrorOf([&] { CheckBatchOptions(NormalizeBatchConfig(config, dir_)); });
+  };
+  EXPECT_NE(check({{"splat", {{"iteratons", 5}}}}).find("splat: unknown option 'iteratons'"), std::string::npos);
+  EXPECT_NE(check({{"refine", {{"features", {{"max_featurs", 5}}}}}}).find("refine.features: unknown option 'max_featurs'"),
+            std::string::npos);
+  EXPECT_EQ(check({{"splat", {{"iterations", 5}, {"downscale", 2}}}}), "");
+  EXPECT_NE(check({{"orbit", {{"speed", -1.0}}}}).find("speed"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace mavis
