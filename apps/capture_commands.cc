@@ -99,6 +99,9 @@ void Setup(CLI::App& app) {
         ->capture_default_str();
     cmd->add_option("--height-min", o->orbit_options.height_min, "Orbit: lowest height, m (0: automatic)");
     cmd->add_option("--height-max", o->orbit_options.height_max, "Orbit: highest height, m (0: automatic)");
+    cmd->add_option("--min-arc", o->orbit_options.min_arc_deg,
+                    "Orbit: narrowest free arc to sweep when the circle is blocked, degrees")
+        ->capture_default_str();
     cmd->add_option("--seed", o->capture.seed, "Random seed")->capture_default_str();
     cmd->add_flag("!--no-lidar", o->capture.lidar, "Do not write LiDAR frames");
     cmd->add_flag("!--no-imu", o->capture.imu, "Do not write imu.csv");

@@ -22,14 +22,19 @@ struct OrbitOptions {
   double vertical_overlap = 0.5;  // share of the vertical footprint two helix turns overlap
   double speed = 0.5;           // m/s along the helix
   double min_clearance = 0.4;   // the path must keep this far from any surface, m
+  // When the circle is blocked (an instance near a wall or clutter): first circle closer, down to
+  // this share of the distance, else sweep the widest free arc back and forth (at least min_arc_deg).
+  double min_distance_share = 0.7;
+  double min_arc_deg = 90.0;
 
   void Check() const;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(OrbitOptions, instance, distance, height_min, height_max, vertical_overlap,
-                                                speed, min_clearance)
+                                                speed, min_clearance, min_distance_share, min_arc_deg)
 
-// world_from_cam along a helix around the instance, camera level and facing its vertical axis.
-// Throws InputError when the instance does not exist or the orbit hits something.
+// world_from_cam along a helix around the instance, camera level and facing its vertical axis, at
+// constant speed. Near walls or clutter it circles closer or sweeps the free arc (with a warning).
+// Throws InputError when the instance does not exist or not even min_arc_deg is free.
 Trajectory OrbitPath(const Site& site, const SiteRaycaster& raycaster, const Camera& camera, const OrbitOptions& options);
 
 struct SurveyPathOptions {
@@ -43,9 +48,12 @@ struct SurveyPathOptions {
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(SurveyPathOptions, height, leg_spacing, margin, grid)
 
 // Waypoints (world) of a lawn-mower over the hall along its long axis, every leg end snapped
-// to free space and consecutive ends joined by A* on a clearance grid at flight height, then
-// shortened by line-of-sight shortcuts. Throws InputError when the site has no free space.
+// to the free space connected to the first leg's start, consecutive ends joined by A* on a
+// clearance grid at flight height, then shortened by line-of-sight shortcuts. Leg ends with no
+// connected free cell at all are left out (listed in `skipped`, with a warning). Throws
+// InputError when the site has no free space.
 std::vector<Eigen::Vector3d> SurveyWaypoints(const Site& site, const SiteRaycaster& raycaster,
-                                             const SurveyPathOptions& options);
+                                             const SurveyPathOptions& options,
+                                             std::vector<Eigen::Vector3d>* skipped = nullptr);
 
 }  // namespace mavis

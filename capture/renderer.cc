@@ -1,6 +1,7 @@
 #include "capture/renderer.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <map>
 #include <numeric>
@@ -224,6 +225,28 @@ void DeleteFramebuffer(Framebuffer& fb) {
   fb = {};
 }
 
+// Sub-pixel offsets (render pixels) of `n` anti-aliasing passes, with zero mean so the average
+// image is not shifted: the rotated-grid 4 and the usual 8-sample MSAA patterns (stratified, so
+// edges get a good box filter), Roberts' R2 sequence for other counts.
+std::vector<Eigen::Vector2d> PassOffsets(std::size_t n) {
+  static const std::vector<Eigen::Vector2d> k4 = {{-2, -6}, {6, -2}, {-6, 2}, {2, 6}};
+  static const std::vector<Eigen::Vector2d> k8 = {{1, -3}, {-1, 3}, {5, 1}, {-3, -5}, {-5, 5}, {-7, -1}, {3, 7}, {7, -7}};
+  std::vector<Eigen::Vector2d> offsets;
+  if (n == 4 || n == 8) {
+    for (const Eigen::Vector2d& o : n == 4 ? k4 : k8) offsets.push_back(o / 16.0);
+  } else {
+    constexpr double kG = 1.32471795724474602596;
+    for (std::size_t i = 0; i < n; ++i) {
+      const double a = 0.5 + i / kG, b = 0.5 + i / (kG * kG);
+      offsets.emplace_back(a - std::floor(a) - 0.5, b - std::floor(b) - 0.5);
+    }
+  }
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const Eigen::Vector2d& o : offsets) mean += o / double(n);
+  for (Eigen::Vector2d& o : offsets) o -= mean;
+  return offsets;
+}
+
 // Draw range of one material: faces sorted by material, so one texture bind per range.
 struct MaterialRange {
   GLuint texture = 0;
@@ -234,6 +257,7 @@ struct MaterialRange {
 }  // namespace
 
 void RenderOptions::Check() const {
+  MAVIS_CHECK_INPUT(aa_passes >= 1 && aa_passes <= 64, "render options: aa_passes must be in 1..64, got {}", aa_passes);
   MAVIS_CHECK_INPUT(msaa_samples >= 1 && msaa_samples <= 16, "render options: msaa_samples must be in 1..16, got {}",
                     msaa_samples);
   MAVIS_CHECK_INPUT(render_scale >= 0.5 && render_scale <= 4, "render options: render_scale must be in 0.5..4, got {}",
@@ -271,8 +295,21 @@ struct Renderer::Impl {
   GLuint vao = 0, vbo_pos = 0, vbo_uv = 0, ibo = 0, face_buffer = 0, face_texture = 0, quad_vao = 0;
   GLuint colour_program = 0, truth_program = 0, accumulate_program = 0;
   std::vector<MaterialRange> ranges;
-  Framebuffer msaa, resolve, accum, truth;
+  // `scene` holds one pass (single-sampled, with depth; or the resolve target of `msaa`).
+  Framebuffer msaa, scene, accum, truth;
   int samples = 1;
+  std::vector<std::uint8_t> gamma_lut;  // linear signal quantised to 16 bits -> 8 bits with gamma 1/2.2
+  std::map<std::string, double> stage_seconds;
+
+  // Adds the time since `since` to `stage` (after the GL pipeline has drained) when profiling.
+  using Clock = std::chrono::steady_clock;
+  void Lap(const char* stage, Clock::time_point& since, bool gl) {
+    if (!options.profile) return;
+    if (gl) glFinish();
+    const auto now = Clock::now();
+    stage_seconds[stage] += std::chrono::duration<double>(now - since).count();
+    since = now;
+  }
   // Output pixel -> render pixel at 2x2 sub-pixel offsets: averaging them box-filters the
   // render at output resolution, so the lens stage does not alias where the render is denser.
   std::vector<cv::Mat> map_x, map_y;
@@ -429,21 +466,24 @@ struct Renderer::Impl {
     }, 16);
   }
 
-  void SetCamera(GLuint program, const Rigid3d& cam_from_world) const {
+  // `jitter`: sub-pixel offset of this pass, render pixels.
+  void SetCamera(GLuint program, const Rigid3d& cam_from_world, const Eigen::Vector2d& jitter = {0, 0}) const {
     const Eigen::Matrix3f r = cam_from_world.rotation.toRotationMatrix().cast<float>();
     const Eigen::Vector3f t = cam_from_world.translation.cast<float>();
     glUniformMatrix3fv(glGetUniformLocation(program, "u_R"), 1, GL_FALSE, r.data());
     glUniform3fv(glGetUniformLocation(program, "u_t"), 1, t.data());
     const double w = render_camera.width, h = render_camera.height;
     glUniform4f(glGetUniformLocation(program, "u_proj"), float(2 * render_camera.fx() / w),
-                float(2 * (render_camera.cx() + 0.5) / w - 1), float(2 * render_camera.fy() / h),
-                float(2 * (render_camera.cy() + 0.5) / h - 1));
+                float(2 * (render_camera.cx() + jitter.x() + 0.5) / w - 1), float(2 * render_camera.fy() / h),
+                float(2 * (render_camera.cy() + jitter.y() + 0.5) / h - 1));
     const double n = options.near, f = options.far;
     glUniform2f(glGetUniformLocation(program, "u_depth"), float((f + n) / (f - n)), float(-2 * f * n / (f - n)));
   }
 
-  void DrawColour(const Rigid3d& cam_from_world, const std::vector<Eigen::Vector3f>& lamp_list) {
-    glBindFramebuffer(GL_FRAMEBUFFER, msaa.fbo);
+  // One pass into `scene`.
+  void DrawColour(const Rigid3d& cam_from_world, const std::vector<Eigen::Vector3f>& lamp_list,
+                  const Eigen::Vector2d& jitter = {0, 0}) {
+    glBindFramebuffer(GL_FRAMEBUFFER, samples > 1 ? msaa.fbo : scene.fbo);
     glViewport(0, 0, render_camera.width, render_camera.height);
     glDisable(GL_BLEND);
     glEnable(GL_DEPTH_TEST);
@@ -453,7 +493,7 @@ struct Renderer::Impl {
     glClearColor(0, 0, 0, 1);
     glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
     glUseProgram(colour_program);
-    SetCamera(colour_program, cam_from_world);
+    SetCamera(colour_program, cam_from_world, jitter);
     const Eigen::Vector3f eye = cam_from_world.Inverse().translation.cast<float>();
     glUniform3fv(glGetUniformLocation(colour_program, "u_eye"), 1, eye.data());
     glUniform1i(glGetUniformLocation(colour_program, "u_num_lamps"), static_cast<GLint>(lamp_list.size()));
@@ -471,9 +511,10 @@ struct Renderer::Impl {
       glDrawElements(GL_TRIANGLES, 3 * r.num_faces, GL_UNSIGNED_INT,
                      reinterpret_cast<const void*>(static_cast<std::uintptr_t>(3 * r.first_face) * sizeof(std::uint32_t)));
     }
+    if (samples == 1) return;
     // Resolve the samples into a plain texture.
     glBindFramebuffer(GL_READ_FRAMEBUFFER, msaa.fbo);
-    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, resolve.fbo);
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, scene.fbo);
     glBlitFramebuffer(0, 0, render_camera.width, render_camera.height, 0, 0, render_camera.width, render_camera.height,
                       GL_COLOR_BUFFER_BIT, GL_NEAREST);
   }
@@ -515,8 +556,10 @@ Renderer::Renderer(const Site& site, const Camera& camera, const RenderOptions& 
   glGetIntegerv(GL_MAX_SAMPLES, &max_samples);
   m.samples = std::max(1, std::min(options.msaa_samples, static_cast<int>(max_samples)));
   const int w = m.render_camera.width, h = m.render_camera.height;
-  m.msaa = MakeFramebuffer(w, h, GL_RGBA16F, m.samples, true, false);
-  m.resolve = MakeFramebuffer(w, h, GL_RGBA16F, 1, false, true);
+  if (m.samples > 1) m.msaa = MakeFramebuffer(w, h, GL_RGBA16F, m.samples, true, false);
+  m.scene = MakeFramebuffer(w, h, GL_RGBA16F, 1, m.samples == 1, true);
+  m.gamma_lut.resize(65536);
+  for (int i = 0; i < 65536; ++i) m.gamma_lut[i] = cv::saturate_cast<std::uint8_t>(255.0 * std::pow(i / 65535.0, 1 / 2.2));
   m.accum = MakeFramebuffer(w, h, GL_RGBA32F, 1, false, true);
   m.truth = MakeFramebuffer(w, h, GL_RGBA32F, 1, true, true);
   if (glGetError() != GL_NO_ERROR) throw RenderContextError("OpenGL: error while setting up the renderer");
@@ -527,7 +570,7 @@ Renderer::~Renderer() {
   if (m.context == EGL_NO_CONTEXT) return;
   if (eglMakeCurrent(m.display, m.surface, m.surface, m.context)) {
     DeleteFramebuffer(m.msaa);
-    DeleteFramebuffer(m.resolve);
+    DeleteFramebuffer(m.scene);
     DeleteFramebuffer(m.accum);
     DeleteFramebuffer(m.truth);
     for (const auto& r : m.ranges) glDeleteTextures(1, &r.texture);
@@ -548,6 +591,8 @@ Renderer::~Renderer() {
 const Camera& Renderer::camera() const { return impl_->camera; }
 const Camera& Renderer::RenderCamera() const { return impl_->render_camera; }
 
+std::map<std::string, double> Renderer::StageSeconds() const { return impl_->stage_seconds; }
+
 std::string Renderer::Description() const {
   impl_->MakeCurrent();
   const auto* vendor = reinterpret_cast<const char*>(glGetString(GL_VENDOR));
@@ -560,21 +605,26 @@ cv::Mat Renderer::RenderRadiance(const Rigid3d& cam_from_world) {
   Impl& m = *impl_;
   m.MakeCurrent();
   m.DrawColour(cam_from_world, m.NearestLamps(cam_from_world.Inverse().translation));
-  return m.ReadColour(m.resolve.fbo);
+  return m.ReadColour(m.scene.fbo);
 }
 
 cv::Mat Renderer::RenderImage(const std::vector<Rigid3d>& cam_from_world_subframes, std::uint64_t seed) {
   Impl& m = *impl_;
   MAVIS_CHECK_INPUT(!cam_from_world_subframes.empty(), "renderer: no sub-frame poses");
   m.MakeCurrent();
-  const auto lamp_list = m.NearestLamps(cam_from_world_subframes[cam_from_world_subframes.size() / 2].Inverse().translation);
+  auto lap_start = Impl::Clock::now();
+  const std::size_t n = cam_from_world_subframes.size();
+  const auto lamp_list = m.NearestLamps(cam_from_world_subframes[n / 2].Inverse().translation);
   const int w = m.render_camera.width, h = m.render_camera.height;
+  // Every pose the same number of times, at least aa_passes passes in all.
+  const std::size_t passes = n * ((m.options.aa_passes + n - 1) / n);
+  const std::vector<Eigen::Vector2d> jitter = PassOffsets(passes);
   glBindFramebuffer(GL_FRAMEBUFFER, m.accum.fbo);
   glClearColor(0, 0, 0, 0);
   glClear(GL_COLOR_BUFFER_BIT);
-  for (const Rigid3d& pose : cam_from_world_subframes) {
-    m.DrawColour(pose, lamp_list);
-    // Add this sub-frame into the exposure.
+  for (std::size_t i = 0; i < passes; ++i) {
+    m.DrawColour(cam_from_world_subframes[i % n], lamp_list, jitter[i]);
+    // Add this pass into the exposure.
     glBindFramebuffer(GL_FRAMEBUFFER, m.accum.fbo);
     glViewport(0, 0, w, h);
     glDisable(GL_DEPTH_TEST);
@@ -582,48 +632,59 @@ cv::Mat Renderer::RenderImage(const std::vector<Rigid3d>& cam_from_world_subfram
     glBlendFunc(GL_ONE, GL_ONE);
     glUseProgram(m.accumulate_program);
     glActiveTexture(GL_TEXTURE0);
-    glBindTexture(GL_TEXTURE_2D, m.resolve.colour);
+    glBindTexture(GL_TEXTURE_2D, m.scene.colour);
     glUniform1i(glGetUniformLocation(m.accumulate_program, "u_src"), 0);
-    glUniform1f(glGetUniformLocation(m.accumulate_program, "u_weight"), 1.0f / cam_from_world_subframes.size());
+    glUniform1f(glGetUniformLocation(m.accumulate_program, "u_weight"), 1.0f / passes);
     glBindVertexArray(m.quad_vao);
     glDrawArrays(GL_TRIANGLES, 0, 3);
     glDisable(GL_BLEND);
   }
+  m.Lap("draw", lap_start, true);
   const cv::Mat radiance = m.ReadColour(m.accum.fbo);
   if (glGetError() != GL_NO_ERROR) throw std::runtime_error("OpenGL error while rendering a frame");
+  m.Lap("readback", lap_start, false);
 
-  // Lens (distortion map), vignetting, sensor noise in linear signal, then gamma and 8 bits.
-  cv::Mat lens = cv::Mat::zeros(m.camera.height, m.camera.width, CV_32FC3), sample;
-  for (int k = 0; k < 4; ++k) {
-    cv::remap(radiance, sample, m.map_x[k], m.map_y[k], cv::INTER_LINEAR, cv::BORDER_REPLICATE);
-    lens += sample * 0.25;
-  }
-  cv::Mat signal;
-  cv::Mat vignette3;
-  cv::merge(std::vector<cv::Mat>{m.vignette, m.vignette, m.vignette}, vignette3);
-  cv::multiply(lens, vignette3, signal, m.options.gain);
-  cv::max(signal, 0.0, signal);
-  cv::min(signal, 1.0, signal);
-  if (m.options.noise) {
-    cv::RNG rng(seed ^ 0x9e3779b97f4a7c15ull);
-    cv::Mat shot(signal.size(), signal.type()), read(signal.size(), signal.type()), sigma;
-    rng.fill(shot, cv::RNG::NORMAL, 0.0, 1.0);
-    rng.fill(read, cv::RNG::NORMAL, 0.0, m.options.read_noise / 255.0);
-    cv::sqrt(signal * (1.0 / m.options.full_well), sigma);
-    signal += shot.mul(sigma) + read;
-    cv::max(signal, 0.0, signal);
-    cv::min(signal, 1.0, signal);
-  }
-  cv::Mat encoded;
-  cv::pow(signal, 1.0 / 2.2, encoded);
-  cv::Mat out;
-  encoded.convertTo(out, CV_8UC3, 255.0);
+  // Lens (the mean of 4 sub-pixel remaps), vignetting, sensor noise in linear signal (shot and read
+  // noise together: σ² = s / full_well + read²), then gamma and 8 bits; in bands of rows, each with
+  // its own noise stream so the image does not depend on the threads.
+  const int ow = m.camera.width, oh = m.camera.height;
+  cv::Mat out(oh, ow, CV_8UC3);
+  const float gain = static_cast<float>(m.options.gain), inv_well = static_cast<float>(1.0 / m.options.full_well);
+  const float read2 = static_cast<float>(std::pow(m.options.read_noise / 255.0, 2));
+  constexpr int kBand = 16;
+  ParallelFor((oh + kBand - 1) / kBand, [&](std::size_t begin, std::size_t end) {
+    cv::Mat sample, lens, noise(1, 3 * ow, CV_32F);
+    for (std::size_t band = begin; band < end; ++band) {
+      const cv::Range rows(static_cast<int>(band) * kBand, std::min(oh, static_cast<int>(band + 1) * kBand));
+      lens = cv::Mat::zeros(rows.size(), ow, CV_32FC3);
+      for (int k = 0; k < 4; ++k) {
+        cv::remap(radiance, sample, m.map_x[k].rowRange(rows), m.map_y[k].rowRange(rows), cv::INTER_LINEAR,
+                  cv::BORDER_REPLICATE);
+        lens += sample;
+      }
+      cv::RNG rng((seed + 0x9e3779b97f4a7c15ull * (band + 1)) ^ 0xbf58476d1ce4e5b9ull);
+      for (int v = rows.start; v < rows.end; ++v) {
+        const float* src = lens.ptr<float>(v - rows.start);
+        const float* vig = m.vignette.ptr<float>(v);
+        std::uint8_t* dst = out.ptr<std::uint8_t>(v);
+        if (m.options.noise) rng.fill(noise, cv::RNG::NORMAL, 0.0, 1.0);
+        const float* z = noise.ptr<float>();
+        for (int i = 0; i < 3 * ow; ++i) {
+          float s = std::clamp(0.25f * src[i] * vig[i / 3] * gain, 0.0f, 1.0f);
+          if (m.options.noise) s = std::clamp(s + z[i] * std::sqrt(s * inv_well + read2), 0.0f, 1.0f);
+          dst[i] = m.gamma_lut[static_cast<int>(s * 65535.0f + 0.5f)];
+        }
+      }
+    }
+  }, 1);
+  m.Lap("lens_sensor", lap_start, false);
   return out;
 }
 
 GroundTruthImages Renderer::RenderGroundTruth(const Rigid3d& cam_from_world) {
   Impl& m = *impl_;
   m.MakeCurrent();
+  auto lap_start = Impl::Clock::now();
   glBindFramebuffer(GL_FRAMEBUFFER, m.truth.fbo);
   glViewport(0, 0, m.render_camera.width, m.render_camera.height);
   glDisable(GL_BLEND);
@@ -653,6 +714,7 @@ GroundTruthImages Renderer::RenderGroundTruth(const Rigid3d& cam_from_world) {
   out.depth = ch[0];
   ch[1].convertTo(out.instance, CV_32S);
   ch[2].convertTo(out.label, CV_8U);
+  m.Lap("ground_truth", lap_start, false);
   return out;
 }
 

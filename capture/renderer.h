@@ -3,8 +3,10 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -23,7 +25,10 @@ class RenderContextError : public std::runtime_error {
 };
 
 struct RenderOptions {
-  int msaa_samples = 4;          // anti-aliasing samples per pixel (clamped to what GL supports)
+  // Anti-aliasing is by accumulation: every pass is rendered with its own sub-pixel offset and the
+  // passes are averaged, so the motion-blur sub-frames anti-alias the frame at no extra cost.
+  int aa_passes = 4;             // at least this many jittered passes per frame (poses repeated when fewer)
+  int msaa_samples = 1;          // extra MSAA samples per pass (clamped to what GL supports)
   double render_scale = 1.0;     // undistorted render pixels per output pixel at the centre
   double near = 0.05;            // clip planes, m
   double far = 200.0;
@@ -36,6 +41,7 @@ struct RenderOptions {
   double full_well = 6000.0;     // electrons at white: shot noise σ² = signal · 255² / full_well (DN²)
   double read_noise = 1.5;       // Gaussian read noise σ, 8-bit DN
   bool noise = true;             // shot and read noise on the 8-bit image
+  bool profile = false;          // time the stages (waits for the GL pipeline, see StageSeconds())
 
   void Check() const;
 };
@@ -58,8 +64,9 @@ class Renderer {
 
   const Camera& camera() const;
 
-  // An 8-bit BGR frame integrating the exposure: one render per `cam_from_world` sub-frame pose
-  // (sampled evenly over the shutter time), averaged, then lens, vignetting and noise seeded by `seed`.
+  // An 8-bit BGR frame integrating the exposure: one sub-pixel-jittered render per
+  // `cam_from_world` sub-frame pose (sampled evenly over the shutter time; poses repeated up to
+  // aa_passes), averaged, then lens, vignetting and noise seeded by `seed`.
   cv::Mat RenderImage(const std::vector<Rigid3d>& cam_from_world_subframes, std::uint64_t seed);
   // Linear radiance of one instant (CV_32FC3, before the lens/noise stage), in the undistorted
   // render camera (see RenderCamera()).
@@ -70,6 +77,9 @@ class Renderer {
   const Camera& RenderCamera() const;
   // OpenGL vendor/renderer strings, for logs and benchmark records.
   std::string Description() const;
+  // Seconds spent per stage of RenderImage / RenderGroundTruth so far (draw, readback, lens_sensor,
+  // ground_truth); filled when RenderOptions::profile is set.
+  std::map<std::string, double> StageSeconds() const;
 
  private:
   struct Impl;

@@ -1,6 +1,8 @@
 #include "capture/scripted_capture.h"
 
+#include <algorithm>
 #include <cmath>
+#include <future>
 #include <random>
 
 #include <opencv2/imgcodecs.hpp>
@@ -65,6 +67,15 @@ std::vector<double> SubframeTimes(double t, double exposure, int n) {
 
 CaptureSummary RunCapture(const Site& site, const Trajectory& world_from_cam, int instance, const CaptureOptions& options,
                           const std::filesystem::path& out) {
+  MAVIS_CHECK_INPUT(world_from_cam.end_time() - world_from_cam.start_time() >= options.exposure,
+                    "capture: the trajectory ({:.3f} s) is shorter than one exposure ({} s)",
+                    world_from_cam.end_time() - world_from_cam.start_time(), options.exposure);
+  return RunCapture(site, world_from_cam, {{world_from_cam.start_time(), world_from_cam.end_time(), instance}}, options,
+                    out);
+}
+
+CaptureSummary RunCapture(const Site& site, const Trajectory& world_from_cam, const std::vector<CaptureWindow>& windows,
+                          const CaptureOptions& options, const std::filesystem::path& out) {
   options.Check();
   const Camera camera = options.MakeCamera();
   Renderer renderer(site, camera, options.MakeRenderOptions());
@@ -77,16 +88,32 @@ CaptureSummary RunCapture(const Site& site, const Trajectory& world_from_cam, in
   CaptureSummary summary;
   std::mt19937_64 rng(options.seed ^ 0xca97u);
   std::normal_distribution<double> normal(0.0, 1.0);
-  const double t_begin = world_from_cam.start_time() + options.exposure / 2;
-  const double t_end = world_from_cam.end_time() - options.exposure / 2;
-  const int num_frames = t_end >= t_begin ? int(std::floor((t_end - t_begin) * options.fps + 1e-9)) + 1 : 0;
-  MAVIS_CHECK_INPUT(num_frames > 0, "capture: the trajectory ({:.3f} s) is shorter than one exposure ({} s)",
-                    world_from_cam.end_time() - world_from_cam.start_time(), options.exposure);
+  std::vector<std::pair<double, int>> frame_times;  // (mid-exposure time, instance)
+  for (const CaptureWindow& w : windows) {
+    const double t_begin = std::max(w.start, world_from_cam.start_time()) + options.exposure / 2;
+    const double t_end = std::min(w.end, world_from_cam.end_time()) - options.exposure / 2;
+    const int n = t_end >= t_begin ? int(std::floor((t_end - t_begin) * options.fps + 1e-9)) + 1 : 0;
+    for (int k = 0; k < n; ++k) frame_times.emplace_back(t_begin + k / options.fps, w.instance);
+  }
+  const int num_frames = static_cast<int>(frame_times.size());
+  MAVIS_CHECK_INPUT(num_frames > 0, "capture: no frame fits the {} capture window(s) of the trajectory ({:.3f} s)",
+                    windows.size(), world_from_cam.end_time() - world_from_cam.start_time());
   if (options.ground_truth) std::filesystem::create_directories(writer.staging_dir() / "gt");
   Progress progress("capture", num_frames);
   double blur_sum = 0;
+  // Image files of the previous frame are encoded and written while this frame renders; the
+  // frame is added to the log once its files exist. (Declared after `writer`: it is waited for
+  // before the writer goes away, also when an exception unwinds.)
+  std::future<void> pending_files;
+  CaptureFrame pending_frame;
+  auto finish_pending = [&] {
+    if (!pending_files.valid()) return;
+    pending_files.get();
+    writer.AddFrame(pending_frame, cv::Mat());
+    progress.Add();
+  };
   for (int k = 0; k < num_frames; ++k) {
-    const double t = t_begin + k / options.fps;
+    const double t = frame_times[k].first;
     std::vector<Rigid3d> subframes;
     for (double ts : SubframeTimes(t, options.exposure, options.subframes)) {
       subframes.push_back(world_from_cam.Sample(ts).Inverse());
@@ -104,7 +131,7 @@ CaptureSummary RunCapture(const Site& site, const Trajectory& world_from_cam, in
     frame.timestamp = t;
     frame.exposure = options.exposure;
     frame.blur_px = BlurLengthPx(camera, gt.depth, shutter);
-    frame.instance = instance;
+    frame.instance = frame_times[k].second;
     frame.world_from_cam_gt = truth;
     // poses.tum: truth with an isotropic error of the requested RMS (per axis σ/√3).
     const Eigen::Vector3d dt(normal(rng), normal(rng), normal(rng));
@@ -114,19 +141,24 @@ CaptureSummary RunCapture(const Site& site, const Trajectory& world_from_cam, in
     const Eigen::Vector3d rotvec = dr * (options.pose_noise_deg * M_PI / 180 / std::sqrt(3.0));
     if (rotvec.norm() > 0) noisy.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(rotvec.norm(), rotvec.normalized())) * truth.rotation;
     frame.world_from_cam = noisy;
-    if (options.ground_truth) {
-      const auto base = writer.staging_dir() / "gt" / fmt::format("{:06d}", k);
-      WriteImage(base.string() + "_depth.exr", gt.depth);
-      cv::Mat instance16;
-      gt.instance.convertTo(instance16, CV_16U, 1.0, 1.0);  // id + 1, so 0 means none
-      WriteImage(base.string() + "_instance.png", instance16);
-      WriteImage(base.string() + "_label.png", gt.label);
-    }
+    frame.image = fmt::format("frames/{:06d}.png", k);
     blur_sum += frame.blur_px;
     summary.max_blur_px = std::max(summary.max_blur_px, frame.blur_px);
-    writer.AddFrame(frame, image);
-    progress.Add();
+    finish_pending();
+    pending_frame = frame;
+    const std::filesystem::path image_path = FrameImagePath(writer.staging_dir(), frame);
+    const std::filesystem::path gt_base = writer.staging_dir() / "gt" / fmt::format("{:06d}", k);
+    pending_files = std::async(std::launch::async, [image, gt, image_path, gt_base, write_gt = options.ground_truth] {
+      WriteImage(image_path, image);
+      if (!write_gt) return;
+      WriteImage(gt_base.string() + "_depth.exr", gt.depth);
+      cv::Mat instance16;
+      gt.instance.convertTo(instance16, CV_16U, 1.0, 1.0);  // id + 1, so 0 means none
+      WriteImage(gt_base.string() + "_instance.png", instance16);
+      WriteImage(gt_base.string() + "_label.png", gt.label);
+    });
   }
+  finish_pending();
   progress.Finish();
   summary.frames = num_frames;
   summary.mean_blur_px = blur_sum / num_frames;

@@ -30,7 +30,7 @@ struct CaptureOptions {
   bool lidar = true;                      // write lidar/NNNNNN.ply frames (10 Hz)
   bool imu = true;                        // write imu.csv (200 Hz, BMI088 model)
   bool ground_truth = false;              // write gt/NNNNNN_{depth.exr,instance.png,label.png}
-  int msaa = 4;
+  int msaa = 1;                           // MSAA samples per render pass (anti-aliasing comes from jittered passes)
   double read_noise = 1.0;                // DN
   double full_well = 6000.0;              // electrons
   double vignetting = 0.35;
@@ -62,6 +62,17 @@ std::vector<double> SubframeTimes(double t, double exposure, int n);
 // and writes the log at `out` (all at once, on success). `instance` tags the frames.
 CaptureSummary RunCapture(const Site& site, const Trajectory& world_from_cam, int instance, const CaptureOptions& options,
                           const std::filesystem::path& out);
+
+// A stretch [start, end] of a flight during which frames are taken, tagged with `instance`.
+struct CaptureWindow {
+  double start = 0.0, end = 0.0;
+  int instance = -1;
+};
+
+// RunCapture with frames only inside `windows` (at options.fps from each window's start, ids in
+// order); IMU, LiDAR and body_gt.tum cover the whole trajectory. Used by the `fly` mission.
+CaptureSummary RunCapture(const Site& site, const Trajectory& world_from_cam, const std::vector<CaptureWindow>& windows,
+                          const CaptureOptions& options, const std::filesystem::path& out);
 
 // The scripted orbit of the demo and the pipeline: OrbitPath + RunCapture, frames tagged
 // with the instance id.

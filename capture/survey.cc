@@ -1,5 +1,6 @@
 #include "capture/survey.h"
 
+#include <algorithm>
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -12,6 +13,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
+#include "core/parallel.h"
 #include "datasets/tum.h"
 
 namespace mavis {
@@ -91,24 +93,57 @@ SurveyResult RunSurvey(const Site& site, const SurveyOptions& options) {
   result.estimate = Trajectory(times, estimate);
   const Trajectory estimate_lidar = result.estimate.Transformed(body_from_lidar);
 
+  // Expected voxels: the surface area seen through ~2.5 voxel layers of noise (no rehashing
+  // of a 10 M voxel map as it grows).
+  double area = 0;
+  for (const Eigen::Vector3i& f : site.mesh.faces) {
+    const Eigen::Vector3f& a = site.mesh.vertices[f[0]];
+    area += 0.5 * (site.mesh.vertices[f[1]] - a).cross(site.mesh.vertices[f[2]] - a).norm();
+  }
   std::unordered_map<std::uint64_t, Voxel> voxels;
-  voxels.reserve(1 << 20);
+  voxels.reserve(std::size_t(std::clamp(2.5 * area / (options.voxel * options.voxel), 1e5, 4e7)));
   const float inv = float(1.0 / options.voxel);
+  // Per frame: points registered in parallel, then fused in voxel-key order, so each voxel is
+  // looked up once per frame and neighbouring voxels are visited together (the map is far
+  // larger than the caches; random lookups dominated the survey's time).
+  struct Keyed {
+    std::uint64_t key;
+    std::uint32_t index;
+  };
+  std::vector<Keyed> order;
+  std::vector<Eigen::Vector3f> registered;
   Progress progress("survey", frames);
   for (int k = 0; k < frames; ++k) {
     const double t0 = result.truth.start_time() + k * frame_dt;
     const LidarFrame frame = lidar.Scan(world_from_lidar, t0);
-    result.points_simulated += frame.size();
-    for (std::size_t i = 0; i < frame.size(); ++i) {
-      // Registered with the estimate at the point's own time (the estimator de-skews).
-      const Rigid3d pose = estimate_lidar.Sample(frame.times[i]);
-      const Eigen::Vector3f p = (pose * frame.points[i].cast<double>()).cast<float>();
-      Voxel& v = voxels[VoxelKey(p, inv)];
-      v.x += p.x(), v.y += p.y(), v.z += p.z();
-      ++v.n;
-      const int label = std::min<int>(frame.labels[i], 4);
-      if (v.votes[label] < 65535) ++v.votes[label];
-      v.instance[label] = frame.instances[i];
+    const std::size_t n = frame.size();
+    result.points_simulated += n;
+    order.resize(n);
+    registered.resize(n);
+    ParallelFor(n, [&](std::size_t begin, std::size_t end) {
+      for (std::size_t i = begin; i < end; ++i) {
+        // Registered with the estimate at the point's own time (the estimator de-skews).
+        const Rigid3d pose = estimate_lidar.Sample(frame.times[i]);
+        registered[i] = (pose * frame.points[i].cast<double>()).cast<float>();
+        order[i] = {VoxelKey(registered[i], inv), static_cast<std::uint32_t>(i)};
+      }
+    }, 1024);
+    // Ties in point order: the instance of a label is that of its last point, as in time order.
+    std::sort(order.begin(), order.end(),
+              [](const Keyed& a, const Keyed& b) { return a.key < b.key || (a.key == b.key && a.index < b.index); });
+    for (std::size_t first = 0; first < n;) {
+      Voxel& v = voxels[order[first].key];
+      std::size_t j = first;
+      for (; j < n && order[j].key == order[first].key; ++j) {
+        const std::size_t i = order[j].index;
+        const Eigen::Vector3f& p = registered[i];
+        v.x += p.x(), v.y += p.y(), v.z += p.z();
+        ++v.n;
+        const int label = std::min<int>(frame.labels[i], 4);
+        if (v.votes[label] < 65535) ++v.votes[label];
+        v.instance[label] = frame.instances[i];
+      }
+      first = j;
     }
     progress.Add();
   }

@@ -7,7 +7,9 @@
 #include <cstdlib>
 #include <fstream>
 #include <string>
+#include <unistd.h>
 
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "capture/lidar.h"
@@ -21,6 +23,7 @@
 
 namespace {
 
+namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::time_point since) { return std::chrono::duration<double>(Clock::now() - since).count(); }
 // CPU time of the whole process (all threads, llvmpipe's included): on a shared machine the
@@ -40,6 +43,7 @@ int main(int argc, char** argv) {
   bool lidar_only = false, camera_only = false;
   mavis::CaptureOptions capture;
   int max_lamps = -1;
+  bool profile = false;
   std::string preset = "paper";
   std::string out = std::string(MAVIS_SOURCE_DIR) + "/benchmarks/results/capture.json";
   for (int i = 1; i < argc; ++i) {
@@ -51,6 +55,7 @@ int main(int argc, char** argv) {
     else if (a == "--camera-only") camera_only = true;
     else if (a == "--lamps" && i + 1 < argc) max_lamps = std::atoi(argv[++i]);
     else if (a == "--lidar-only") lidar_only = true;
+    else if (a == "--profile") profile = true;  // stage times (drains the GL pipeline per stage)
   }
   // llvmpipe's rasteriser threads: the camera figure is for two cores.
   setenv("LP_NUM_THREADS", "2", 0);
@@ -98,6 +103,7 @@ int main(int argc, char** argv) {
     SetNumThreads(2);
     RenderOptions render = capture.MakeRenderOptions();
     if (max_lamps >= 0) render.max_lamps = max_lamps;
+    render.profile = profile;
     Renderer renderer(site, capture.MakeCamera(), render);
     const Eigen::Vector3d mid = 0.5 * (site.bounds_min + site.bounds_max);
     auto pose_at = [&](double t) {
@@ -107,6 +113,7 @@ int main(int argc, char** argv) {
     };
     constexpr int kFrames = 10;
     renderer.RenderImage({pose_at(0)}, 0);  // warm-up (shader JIT)
+    const auto warm_up_stages = renderer.StageSeconds();
     t0 = Clock::now();
     const double cpu0 = CpuSeconds();
     for (int k = 0; k < kFrames; ++k) {
@@ -129,9 +136,41 @@ int main(int argc, char** argv) {
                         {"frames_per_second", kFrames / seconds},
                         {"cpu_seconds", cpu},
                         {"frames_per_two_cpu_seconds", 2 * kFrames / cpu},
+                        {"cpu_seconds_per_frame", cpu / kFrames},
                         {"ground_truth_per_second", kFrames / truth_seconds}};
+    if (profile) result["camera"]["stage_seconds_per_frame"] = [&] {
+      nlohmann::json stages;
+      for (const auto& [stage, s] : renderer.StageSeconds()) {
+        const auto w = warm_up_stages.find(stage);
+        stages[stage] = (s - (w == warm_up_stages.end() ? 0.0 : w->second)) / kFrames;
+      }
+      return stages;
+    }();
     std::printf("camera: %.2f blurred frames/s (%d sub-frames; %.2f per 2 CPU-seconds), ground truth %.1f/s\n",
                 kFrames / seconds, capture.subframes, 2 * kFrames / cpu, kFrames / truth_seconds);
+
+    // A whole scripted capture (render, ground-truth pass for the blur length, PNG files, the
+    // log), camera only: 2 s of flight at 10 frames/s along the same line.
+    const fs::path log_dir = fs::temp_directory_path() / fmt::format("mavis_capture_benchmark_{}", ::getpid());
+    CaptureOptions log_options = capture;
+    log_options.lidar = false;
+    log_options.imu = false;
+    std::vector<double> times;
+    std::vector<Rigid3d> world_from_cam;
+    for (int k = 0; k <= 25; ++k) times.push_back(0.1 * k), world_from_cam.push_back(pose_at(0.1 * k).Inverse());
+    t0 = Clock::now();
+    const double log_cpu0 = CpuSeconds();
+    const CaptureSummary summary = RunCapture(site, Trajectory(times, world_from_cam), -1, log_options, log_dir);
+    const double log_seconds = Seconds(t0), log_cpu = CpuSeconds() - log_cpu0;
+    fs::remove_all(log_dir);
+    result["capture_log"] = {{"frames", summary.frames},
+                             {"seconds", log_seconds},
+                             {"frames_per_second", summary.frames / log_seconds},
+                             {"cpu_seconds_per_frame", log_cpu / summary.frames},
+                             {"frames_per_two_cpu_seconds", 2 * summary.frames / log_cpu},
+                             {"includes", "renderer set-up, blurred frame, ground-truth pass, blur length, PNG, log"}};
+    std::printf("capture log: %d frames in %.1f s = %.2f frames/s (%.2f per 2 CPU-seconds)\n", summary.frames,
+                log_seconds, summary.frames / log_seconds, 2 * summary.frames / log_cpu);
   }
 
   if (survey) {

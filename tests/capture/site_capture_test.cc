@@ -132,5 +132,70 @@ TEST(SiteCaptureTest, SurveyMapsTheSite) {
   fs::remove_all(out);
 }
 
+const Site& PaperSite() {
+  static const Site site = [] {
+    SiteOptions options;
+    options.preset = "paper";
+    options.seed = 1;
+    options.texture_size = 64;  // geometry only
+    return GenerateSite(options);
+  }();
+  return site;
+}
+
+// The `paper` survey reaches every leg end (the legs cover the whole hall).
+TEST(SiteCaptureTest, PaperSurveyPathReachesEveryLeg) {
+  const Site& site = PaperSite();
+  const SiteRaycaster raycaster(site.mesh);
+  std::vector<Eigen::Vector3d> skipped;
+  const SurveyPathOptions options;
+  const std::vector<Eigen::Vector3d> waypoints = SurveyWaypoints(site, raycaster, options, &skipped);
+  for (const Eigen::Vector3d& p : skipped) ADD_FAILURE() << "leg end skipped at " << p.transpose();
+  // Every leg is flown: waypoints on its line at least 60 m apart (the hall is 80 m long; the
+  // closed plant room takes 15 m off the northern legs).
+  const double across = site.bounds_max.y() - site.bounds_min.y() - 2 * options.margin;
+  const int legs = int(std::round(across / options.leg_spacing)) + 1;
+  for (int k = 0; k < legs; ++k) {
+    const double y = site.bounds_min.y() + options.margin + across * k / (legs - 1);
+    double x0 = 1e9, x1 = -1e9;
+    for (const Eigen::Vector3d& w : waypoints) {
+      if (std::abs(w.y() - y) < 1.0) x0 = std::min(x0, w.x()), x1 = std::max(x1, w.x());
+    }
+    EXPECT_GT(x1 - x0, 60.0) << "leg at y = " << y;
+  }
+  // The path spans the hall along both axes to within a few metres of the walls.
+  Eigen::Vector2d lo(1e9, 1e9), hi(-1e9, -1e9);
+  for (const Eigen::Vector3d& w : waypoints) lo = lo.cwiseMin(w.head<2>()), hi = hi.cwiseMax(w.head<2>());
+  EXPECT_LT((lo - site.bounds_min.head<2>()).maxCoeff(), 3.0);
+  EXPECT_LT((site.bounds_max.head<2>() - hi).maxCoeff(), 3.0);
+}
+
+// The pilaster of `paper` (a column against the east wall) is orbited over its free side.
+TEST(SiteCaptureTest, PaperPilasterOrbitSweepsTheFreeSide) {
+  const Site& site = PaperSite();
+  const SiteInstance* pilaster = nullptr;
+  for (const SiteInstance& instance : site.instances) {
+    if (instance.label == Label::kColumn && instance.bbox_max.x() > site.bounds_max.x() - 0.05) pilaster = &instance;
+  }
+  ASSERT_NE(pilaster, nullptr);
+  const SiteRaycaster raycaster(site.mesh);
+  OrbitOptions orbit;
+  orbit.instance = pilaster->id;
+  const CaptureOptions capture;
+  const Trajectory path = OrbitPath(site, raycaster, capture.MakeCamera(), orbit);
+  const Eigen::Vector2d axis = 0.5 * (pilaster->bbox_min + pilaster->bbox_max).head<2>();
+  double min_angle = 10, max_angle = -10;
+  for (const Rigid3d& pose : path.poses()) {
+    EXPECT_LT(pose.translation.x(), site.bounds_max.x() - orbit.min_clearance);
+    EXPECT_GE(raycaster.Clearance(pose.translation, 1.0), orbit.min_clearance);
+    // Angles about the axis, measured from the wall's inward normal (-x).
+    const double a = std::atan2(pose.translation.y() - axis.y(), axis.x() - pose.translation.x());
+    min_angle = std::min(min_angle, a), max_angle = std::max(max_angle, a);
+  }
+  // Nearly the whole free half (the roof beam over the pilaster lowers the band instead of
+  // splitting the arc).
+  EXPECT_GT(max_angle - min_angle, 150 * M_PI / 180);
+}
+
 }  // namespace
 }  // namespace mavis
