@@ -127,14 +127,18 @@ void Setup(CLI::App& app) {
   triage->add_option("--analysis-width", to->analysis_width, "Width frames are resized to for NIQE, 0 = as stored (default 640)");
   triage->add_option("--s-dis", to->s_dis, "Normalised-NIQE threshold S_dis (default 0.7)");
   triage->add_option("--relative-threshold", to->relative_threshold,
-                     "Drop below this detail ratio relative to neighbours, any direction (default 0.775)");
+                     "Drop below this detail ratio relative to neighbours, any direction (default 0.74)");
   triage->add_option("--window", to->window, "Neighbouring frames on each side for the reference (default 7)");
   triage->add_option("--reference-quantile", to->reference_quantile, "Quantile of the neighbours used as reference (default 0.75)");
   triage->add_option("--niqe-outlier-ratio", to->niqe_outlier_ratio,
                      "combined: also drop when NIQE > this x flight median and niqe_norm > S_dis (default 2)");
   triage->add_option("--fine-sigma", to->fine_sigma, "Gaussian before fine-scale gradients, px (default 0.7)");
+  triage->add_option("--tiles-x", to->tiles_x, "Sharpness grid columns (default 4)");
+  triage->add_option("--tiles-y", to->tiles_y, "Sharpness grid rows (default 3)");
   triage->add_option("--blur-threshold-px", to->blur_threshold_px,
                      "Ground truth for metrics: blur_px above this should be dropped (default 3)");
+  triage->add_option("--blur-band-px", to->blur_band_px,
+                     "Metrics: frames within this of the blur threshold are ambiguous, reported apart (default 0.5)");
   triage->callback([to, log_dir, out_dir] {
     RequireExisting(*log_dir, "--log");
     const std::filesystem::path out =

@@ -183,10 +183,10 @@ void RegisterBuiltinStages() {
   static std::once_flag once;
   std::call_once(once, [] {
     RegisterStageType({"site", 1, RunSiteStage});
-    RegisterStageType({"survey", 1, RunSurveyStage});
+    RegisterStageType({"survey", 2, RunSurveyStage});
     RegisterStageType({"segment", 1, RunSegmentStage});
-    RegisterStageType({"capture", 1, RunCaptureStage});
-    RegisterStageType({"triage", 1, RunTriageStage});
+    RegisterStageType({"capture", 2, RunCaptureStage});
+    RegisterStageType({"triage", 2, RunTriageStage});
     RegisterStageType({"refine", 1, RunRefineStage});
     RegisterStageType({"splat", 1, RunSplatStage});
     RegisterStageType({"report", 1, RunReportStage});

@@ -33,13 +33,16 @@ void TriageOptions::Check() const {
   MAVIS_CHECK_INPUT(niqe_outlier_ratio >= 1, "TriageOptions.niqe_outlier_ratio: {} must be at least 1",
                     niqe_outlier_ratio);
   MAVIS_CHECK_INPUT(fine_sigma >= 0 && fine_sigma <= 2, "TriageOptions.fine_sigma: {} is not in [0, 2]", fine_sigma);
+  MAVIS_CHECK_INPUT(tiles_x >= 1 && tiles_x <= 16, "TriageOptions.tiles_x: {} is not in [1, 16]", tiles_x);
+  MAVIS_CHECK_INPUT(tiles_y >= 1 && tiles_y <= 16, "TriageOptions.tiles_y: {} is not in [1, 16]", tiles_y);
   MAVIS_CHECK_INPUT(blur_threshold_px >= 0, "TriageOptions.blur_threshold_px: {} is negative", blur_threshold_px);
+  MAVIS_CHECK_INPUT(blur_band_px >= 0, "TriageOptions.blur_band_px: {} is negative", blur_band_px);
 }
 
 FrameMeasures MeasureFrame(const cv::Mat& image, const TriageOptions& options, const NiqeModel& model,
                            const std::string& where) {
   FrameMeasures m;
-  m.sharpness = MeasureSharpness(image, options.fine_sigma);
+  m.sharpness = MeasureSharpness(image, options.fine_sigma, options.tiles_x, options.tiles_y);
   cv::Mat analysed = image;
   if (options.analysis_width > 0 && image.cols != options.analysis_width) {
     const double scale = static_cast<double>(options.analysis_width) / image.cols;
@@ -71,6 +74,11 @@ std::vector<FrameQuality> DecideTriage(const std::vector<int>& ids, const std::v
   const std::size_t n = ids.size();
   std::vector<FrameQuality> out(n);
   if (n == 0) return out;
+  for (const FrameMeasures& m : measures) {
+    MAVIS_CHECK_INPUT(m.sharpness.NumTiles() == measures[0].sharpness.NumTiles() &&
+                          m.sharpness.fine.size() == static_cast<std::size_t>(m.sharpness.NumTiles()),
+                      "DecideTriage: frames measured on different sharpness grids");
+  }
   double lo = std::numeric_limits<double>::infinity(), hi = -lo;
   std::vector<double> niqes;
   for (const FrameMeasures& m : measures) {
@@ -86,20 +94,29 @@ std::vector<FrameQuality> DecideTriage(const std::vector<int>& ids, const std::v
     q.niqe = m.niqe;
     q.niqe_norm = hi > lo ? (m.niqe - lo) / (hi - lo) : 0.0;  // min-max over the flight, as the paper
     q.sharpness = m.sharpness.Rms();
-    // Reference per direction: an upper quantile of the neighbours, robust to runs of blurred frames.
+    // Reference per tile and direction: an upper quantile of the neighbours, robust to runs of
+    // blurred frames. The frame's value per direction is the mean of its ratios to it over the
+    // worse half of the tiles, so blur of half the frame counts nearly in full.
     const std::size_t begin = i >= static_cast<std::size_t>(options.window) ? i - options.window : 0;
     const std::size_t end = std::min(n, i + options.window + 1);
-    for (int d = 0; d < 4; ++d) {
-      std::vector<double> nb;
-      for (std::size_t j = begin; j < end; ++j) {
-        if (j != i) nb.push_back(measures[j].sharpness.Ratio(d));
-      }
-      if (nb.empty()) continue;
-      const double ref = Quantile(nb, options.reference_quantile);
-      const double rel = ref > 0 ? m.sharpness.Ratio(d) / ref : 1.0;
-      if (rel < q.relative_sharpness) {
-        q.relative_sharpness = rel;
-        q.weakest_direction = DirectionalSharpness::kDegrees[d];
+    const int tiles = m.sharpness.NumTiles(), worse = (tiles + 1) / 2;
+    if (end - begin > 1) {
+      std::vector<double> nb, rel(tiles);
+      for (int d = 0; d < 4; ++d) {
+        for (int t = 0; t < tiles; ++t) {
+          nb.clear();
+          for (std::size_t j = begin; j < end; ++j) {
+            if (j != i) nb.push_back(measures[j].sharpness.Ratio(t, d));
+          }
+          const double ref = Quantile(nb, options.reference_quantile);
+          rel[t] = ref > 0 ? m.sharpness.Ratio(t, d) / ref : 1.0;
+        }
+        std::partial_sort(rel.begin(), rel.begin() + worse, rel.end());
+        const double value = std::accumulate(rel.begin(), rel.begin() + worse, 0.0) / worse;
+        if (value < q.relative_sharpness) {
+          q.relative_sharpness = value;
+          q.weakest_direction = DirectionalSharpness::kDegrees[d];
+        }
       }
     }
     if (options.policy == "niqe") {
@@ -136,24 +153,44 @@ nlohmann::json TriageMetrics(const std::vector<FrameQuality>& results, const std
   m["kept"] = kept;
   m["dropped"] = static_cast<int>(results.size()) - kept;
   m["dropped_by_reason"] = by_reason;
-  int tp = 0, fp = 0, fn = 0, labelled = 0;
+  // Confusion counts of "dropped" against "blurred beyond the threshold".
+  struct Counts {
+    int frames = 0, tp = 0, fp = 0, fn = 0;
+    void Add(bool blurred, bool dropped) {
+      ++frames;
+      tp += blurred && dropped;
+      fp += !blurred && dropped;
+      fn += blurred && !dropped;
+    }
+    nlohmann::json Json() const {
+      return {{"labelled_frames", frames},
+              {"blurred", tp + fn},
+              {"true_drops", tp},
+              {"false_drops", fp},
+              {"missed", fn},
+              {"precision", tp + fp > 0 ? static_cast<double>(tp) / (tp + fp) : 1.0},
+              {"recall", tp + fn > 0 ? static_cast<double>(tp) / (tp + fn) : 1.0}};
+    }
+  } outside, all;
+  int ambiguous = 0, ambiguous_dropped = 0;
   for (std::size_t i = 0; i < results.size() && i < blur_px.size(); ++i) {
     if (!std::isfinite(blur_px[i])) continue;
-    ++labelled;
     const bool blurred = blur_px[i] > options.blur_threshold_px, dropped = !results[i].keep;
-    tp += blurred && dropped;
-    fp += !blurred && dropped;
-    fn += blurred && !dropped;
+    all.Add(blurred, dropped);
+    if (std::abs(blur_px[i] - options.blur_threshold_px) <= options.blur_band_px) {
+      ++ambiguous;
+      ambiguous_dropped += dropped;
+    } else {
+      outside.Add(blurred, dropped);
+    }
   }
-  if (labelled > 0) {
-    m["ground_truth"] = {{"labelled_frames", labelled},
-                         {"blur_threshold_px", options.blur_threshold_px},
-                         {"blurred", tp + fn},
-                         {"true_drops", tp},
-                         {"false_drops", fp},
-                         {"missed", fn},
-                         {"precision", tp + fp > 0 ? static_cast<double>(tp) / (tp + fp) : 1.0},
-                         {"recall", tp + fn > 0 ? static_cast<double>(tp) / (tp + fn) : 1.0}};
+  if (all.frames > 0) {
+    nlohmann::json gt = outside.Json();
+    gt["blur_threshold_px"] = options.blur_threshold_px;
+    gt["blur_band_px"] = options.blur_band_px;
+    gt["ambiguous"] = {{"frames", ambiguous}, {"dropped", ambiguous_dropped}};
+    gt["strict"] = all.Json();
+    m["ground_truth"] = gt;
   }
   return m;
 }

@@ -22,17 +22,23 @@ struct TriageOptions {
   std::string model;              // NIQE model file; empty = the built-in default model
   int analysis_width = 640;       // frames are resized to this width before NIQE (0 = as stored)
   double s_dis = 0.7;             // niqe policy: threshold on min-max normalised NIQE
-  double relative_threshold = 0.775;  // drop when the fine/coarse detail ratio / neighbours' reference < this in any direction
+  double relative_threshold = 0.74;   // drop when detail ratio / neighbours' reference (worse-half tile mean) < this in any direction
   int window = 7;                    // neighbours on each side forming the reference
   double reference_quantile = 0.75;  // the reference is this quantile of the neighbours' energies
   double niqe_outlier_ratio = 2.0;   // combined: also drop when niqe_norm > s_dis and niqe > ratio × flight median
   double fine_sigma = 0.7;           // Gaussian (px) before the fine-scale energies, against sensor noise
+  // Sharpness grid: relative sharpness is taken per tile and averaged over the worse half of
+  // the tiles, so blur of part of the frame (parallax: an orbit's background) still counts.
+  int tiles_x = 4, tiles_y = 3;
   double blur_threshold_px = 3.0;    // metrics: frames with blur_px above this should be dropped
+  // metrics: frames with |blur_px - blur_threshold_px| <= this are ambiguous, counted apart from
+  // precision and recall (the strict figures over all frames are reported as well)
+  double blur_band_px = 0.5;
   void Check() const;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TriageOptions, policy, model, analysis_width, s_dis, relative_threshold,
                                                 window, reference_quantile, niqe_outlier_ratio, fine_sigma,
-                                                blur_threshold_px)
+                                                tiles_x, tiles_y, blur_threshold_px, blur_band_px)
 
 // What is measured on one frame (independent of the other frames).
 struct FrameMeasures {
@@ -44,7 +50,7 @@ struct FrameQuality {
   int frame = 0;
   double niqe = 0, niqe_norm = 0;
   double sharpness = 0;           // RMS gradient, grey levels per px
-  double relative_sharpness = 1;  // min over directions of detail ratio / neighbours' reference
+  double relative_sharpness = 1;  // min over directions of the worse-half tile mean of detail ratio / neighbours' reference
   int weakest_direction = 0;      // degrees, where relative_sharpness was found
   bool keep = true;
   std::string reason;             // empty when kept
@@ -58,7 +64,9 @@ std::vector<FrameQuality> DecideTriage(const std::vector<int>& ids, const std::v
                                        const TriageOptions& options);
 
 // frames, kept, dropped by reason; with ground truth (finite blur_px, same order) also
-// precision and recall of "dropped" against blur_px > blur_threshold_px.
+// precision and recall of "dropped" against blur_px > blur_threshold_px, over the frames outside
+// the ambiguous band (`ground_truth`) and over all frames (`ground_truth.strict`), plus what
+// happened to the frames inside the band (`ground_truth.ambiguous`).
 nlohmann::json TriageMetrics(const std::vector<FrameQuality>& results, const std::vector<double>& blur_px,
                              const TriageOptions& options);
 

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # NIQE speed, side by side in one run: niqe_ref.py (NumPy statement of the LIVE code, one
 # thread) and mavis on the nine reference images, plus 640x480 frames/s on 1 and 2 threads.
-# Writes benchmarks/results/quality.json. Usage: benchmarks/quality/run.sh [BUILD_DIR]
+# Writes the speed entries of benchmarks/results/quality.json (triage_blur.sh writes the
+# accuracy one). Usage: benchmarks/quality/run.sh [BUILD_DIR]
 # Needs /usr/bin/python3 with python3-numpy python3-scipy python3-opencv python3-pil.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -36,7 +37,7 @@ PY
   --benchmark_min_time=1 > /dev/null
 
 /usr/bin/python3 - "$tmp/ref.json" "$tmp/bench.json" "$OUT" <<'PY'
-import json, sys, subprocess
+import json, os, sys, subprocess
 ref = json.load(open(sys.argv[1]))
 bench = json.load(open(sys.argv[2]))
 runs = {b['name']: b for b in bench['benchmarks']}
@@ -67,6 +68,13 @@ result = {
     'load_average_at_start': bench['context'].get('load_avg'),
     'note': 'in-memory images (decoding excluded); wall figures depend on the load of the shared machine, cpu figures much less',
 }
-json.dump(result, open(sys.argv[3], 'w'), indent=2)
+# Keep the entries other scripts write (triage_blur.sh: "triage_blur").
+try:
+    merged = json.load(open(sys.argv[3]))
+except (OSError, ValueError):
+    merged = {}
+merged.update(result)
+json.dump(merged, open(sys.argv[3] + '.tmp', 'w'), indent=2)
+os.replace(sys.argv[3] + '.tmp', sys.argv[3])
 print(json.dumps(result, indent=2))
 PY

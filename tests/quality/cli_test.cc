@@ -1,11 +1,15 @@
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <gtest/gtest.h>
+#include <opencv2/core/persistence.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "core/fs.h"
 #include "core/image.h"
@@ -23,8 +27,17 @@ TEST(DefaultModel, IsBuiltInAndScoresSharpImagesLow) {
   EXPECT_LT(sharp, 10.0);
 }
 
-// `mavis niqe` with good and bad files: every good file gets a row, every bad one a line on
-// stderr naming it, exit code 2.
+// Runs `mavis ARGS > dir/out.csv 2> dir/err.txt`; returns the exit code.
+int RunMavis(const std::string& args, const std::filesystem::path& dir) {
+  const std::string cmd = std::string(MAVIS_BINARY) + " " + args + " > " + (dir / "out.csv").string() + " 2> " +
+                          (dir / "err.txt").string();
+  const int status = std::system(cmd.c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+// `mavis niqe` with good and bad files (unreadable, truncated, 1x1, smaller than a block):
+// every good file gets a row, every bad one a line on stderr naming it, exit code 2. A model
+// file of the wrong shape stops the command with a message naming the file and the field.
 TEST(NiqeCli, ScoresTheGoodFilesAndReportsTheBad) {
   const std::filesystem::path mavis = MAVIS_BINARY;
   if (!std::filesystem::exists(mavis)) GTEST_SKIP() << mavis << " is not built";
@@ -33,19 +46,32 @@ TEST(NiqeCli, ScoresTheGoodFilesAndReportsTheBad) {
   WriteImage(dir / "d" / "b.png", SyntheticTexture(300, 200, 1));
   WriteImage(dir / "d" / "a.png", SyntheticTexture(300, 200, 2));
   WriteImage(dir / "tiny.png", cv::Mat(1, 1, CV_8UC1, cv::Scalar(9)));
-  WriteFileAtomic(dir / "cut.png", "\x89PNG\r\n\x1a\nnot really");
-  const std::string cmd = mavis.string() + " niqe " + (dir / "d").string() + " " + (dir / "tiny.png").string() + " " +
-                          (dir / "cut.png").string() + " > " + (dir / "out.csv").string() + " 2> " +
-                          (dir / "err.txt").string();
-  const int status = std::system(cmd.c_str());
-  ASSERT_TRUE(WIFEXITED(status));
-  EXPECT_EQ(WEXITSTATUS(status), 2);
+  WriteImage(dir / "small.png", SyntheticTexture(90, 200, 3));
+  WriteFileAtomic(dir / "junk.png", "\x89PNG\r\n\x1a\nnot really");
+  std::vector<uchar> png;
+  cv::imencode(".png", SyntheticTexture(300, 200, 4), png);
+  WriteFileAtomic(dir / "cut.png", std::string(png.begin(), png.begin() + png.size() / 2));
+  const std::string bad[] = {"tiny.png", "small.png", "junk.png", "cut.png"};
+  std::string args = "niqe";  // append, not "literal" + string: GCC 12 warns falsely (-Wrestrict) there
+  for (const std::string& f : {std::string("d"), bad[0], bad[1], bad[2], bad[3]}) args.append(" ").append((dir / f).string());
+  EXPECT_EQ(RunMavis(args, dir), 2);
   const std::string out = ReadTextFile(dir / "out.csv"), err = ReadTextFile(dir / "err.txt");
   EXPECT_EQ(out.substr(0, out.find('\n')), "path,niqe");
   EXPECT_LT(out.find("a.png"), out.find("b.png"));  // sorted
   EXPECT_EQ(std::count(out.begin(), out.end(), '\n'), 3);
-  EXPECT_NE(err.find("tiny.png"), std::string::npos) << err;
-  EXPECT_NE(err.find("cut.png"), std::string::npos) << err;
+  for (const std::string& f : bad) {
+    EXPECT_NE(err.find(f), std::string::npos) << f << ": " << err;
+    EXPECT_EQ(out.find(f), std::string::npos) << f;
+  }
+  EXPECT_NE(err.find("4 of 6 images could not be scored"), std::string::npos) << err;
+
+  cv::FileStorage fs((dir / "model.yml").string(), cv::FileStorage::WRITE);
+  fs << "mu" << cv::Mat::zeros(1, 36, CV_64F) << "cov" << cv::Mat::eye(36, 35, CV_64F);
+  fs.release();
+  EXPECT_EQ(RunMavis("niqe --model " + (dir / "model.yml").string() + " " + (dir / "d").string(), dir), 2);
+  const std::string model_err = ReadTextFile(dir / "err.txt");
+  EXPECT_NE(model_err.find("model.yml"), std::string::npos) << model_err;
+  EXPECT_NE(model_err.find("'cov' is 36x35"), std::string::npos) << model_err;
   std::filesystem::remove_all(dir);
 }
 

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <random>
@@ -88,12 +89,60 @@ TEST(Triage, CatchesMotionBlurBetterThanNiqeAlone) {
   const Score q = Evaluate(DecideTriage(ids, measures, niqe_only), flight.blur_px, niqe_only);
   std::printf("combined: precision %.3f recall %.3f; niqe-only: precision %.3f recall %.3f\n", c.precision, c.recall,
               q.precision, q.recall);
+  double blurred_max = 0, sharp_min = 10;
+  for (std::size_t i = 0; i < combined.size(); ++i) {
+    if (flight.blur_px[i] > 3) blurred_max = std::max(blurred_max, combined[i].relative_sharpness);
+    if (flight.blur_px[i] < 3) sharp_min = std::min(sharp_min, combined[i].relative_sharpness);
+  }
+  std::printf("relative sharpness: blurred frames at most %.3f, sharp frames at least %.3f (threshold %.3f)\n",
+              blurred_max, sharp_min, options.relative_threshold);
   EXPECT_GE(c.recall, 0.95);
   EXPECT_GE(c.precision, 0.95);
   const double f_combined = 2 * c.precision * c.recall / (c.precision + c.recall);
   const double f_niqe = q.precision + q.recall > 0 ? 2 * q.precision * q.recall / (q.precision + q.recall) : 0;
   EXPECT_GT(f_combined, f_niqe + 0.1);
   for (const FrameQuality& r : combined) EXPECT_EQ(r.keep, r.reason.empty()) << r.frame;
+}
+
+// Frames within blur_band_px of the threshold are counted apart; the strict figures keep them.
+TEST(Triage, MetricsReportTheAmbiguousBandApart) {
+  const std::vector<double> blur = {1.0, 2.8, 3.2, 8.0, 9.0, 1.5, std::nan("")};
+  const std::vector<bool> keep = {true, false, true, false, true, true, false};
+  std::vector<FrameQuality> r(blur.size());
+  for (std::size_t i = 0; i < r.size(); ++i) r[i].keep = keep[i];
+  const nlohmann::json gt = TriageMetrics(r, blur, TriageOptions{})["ground_truth"];
+  EXPECT_EQ(gt["labelled_frames"], 4);  // 1.0, 8.0, 9.0, 1.5 (NaN is unlabelled)
+  EXPECT_EQ(gt["true_drops"], 1);
+  EXPECT_EQ(gt["missed"], 1);
+  EXPECT_EQ(gt["false_drops"], 0);
+  EXPECT_DOUBLE_EQ(gt["recall"].get<double>(), 0.5);
+  EXPECT_EQ(gt["ambiguous"]["frames"], 2);
+  EXPECT_EQ(gt["ambiguous"]["dropped"], 1);
+  EXPECT_EQ(gt["strict"]["labelled_frames"], 6);
+  EXPECT_EQ(gt["strict"]["false_drops"], 1);  // 2.8 px dropped
+  EXPECT_EQ(gt["strict"]["missed"], 2);       // 3.2 and 9.0 px kept
+}
+
+// Blur of one side of the frame (parallax) lowers the tiles there and leaves the others.
+TEST(Sharpness, PartialBlurLowersOnlyItsTiles) {
+  const cv::Mat sharp = SyntheticTexture(640, 480, 77);
+  cv::Mat partial = sharp.clone();
+  MotionBlur(sharp, 8.0, 0.0)(cv::Rect(0, 0, 320, 480)).copyTo(partial(cv::Rect(0, 0, 320, 480)));
+  const DirectionalSharpness a = MeasureSharpness(sharp, 0.7, 4, 3), b = MeasureSharpness(partial, 0.7, 4, 3);
+  ASSERT_EQ(a.NumTiles(), 12);
+  for (int ty = 0; ty < 3; ++ty) {
+    for (int tx = 0; tx < 4; ++tx) {
+      const int t = ty * 4 + tx;
+      const double rel = b.Ratio(t, 0) / a.Ratio(t, 0);
+      if (tx < 2) {
+        EXPECT_LT(rel, 0.6) << "tile " << t;
+      } else if (tx == 3) {
+        EXPECT_NEAR(rel, 1.0, 1e-9) << "tile " << t;
+        EXPECT_NEAR(b.Ratio(t, 2) / a.Ratio(t, 2), 1.0, 1e-9) << "tile " << t;
+      }
+    }
+  }
+  EXPECT_THROW(MeasureSharpness(cv::Mat(40, 40, CV_8UC1, cv::Scalar(1)), 0.7, 4, 3), InputError);
 }
 
 TEST(Triage, OptionsAreChecked) {
@@ -105,6 +154,12 @@ TEST(Triage, OptionsAreChecked) {
   EXPECT_THROW(o.Check(), InputError);
   o = {};
   o.s_dis = 1.5;
+  EXPECT_THROW(o.Check(), InputError);
+  o = {};
+  o.tiles_x = 0;
+  EXPECT_THROW(o.Check(), InputError);
+  o = {};
+  o.blur_band_px = -1;
   EXPECT_THROW(o.Check(), InputError);
 }
 
@@ -144,6 +199,18 @@ TEST(Triage, RunsOnACaptureLog) {
   const std::string csv = ReadTextFile(dir / "out" / "quality.csv");
   EXPECT_EQ(csv.substr(0, csv.find('\n')), "frame,niqe,niqe_norm,sharpness,relative_sharpness,keep,reason");
   EXPECT_EQ(static_cast<int>(std::count(keep.begin(), keep.end(), '\n')), m["kept"].get<int>());
+
+  // A truncated frame stops the stage with an error naming it, before any output is written.
+  const std::filesystem::path frame = CollectImages({dir / "log"}).at(3);
+  const std::string bytes = ReadTextFile(frame);
+  WriteFileAtomic(frame, bytes.substr(0, bytes.size() / 2));
+  try {
+    RunTriage(options, dir / "log", dir / "out2");
+    ADD_FAILURE() << "no error for a truncated frame";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(frame.filename().string()), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir / "out2" / "keep.txt"));
   std::filesystem::remove_all(dir);
 }
 
