@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <numeric>
 #include <unordered_map>
 
@@ -109,17 +110,22 @@ double SampsonDistance(const Eigen::Matrix3d& e, const Eigen::Vector2d& x1, cons
   return den > 0 ? std::abs(num) / std::sqrt(den) : std::abs(num);
 }
 
-double EpipolarGate(const MatchingOptions& o, const Camera& camera, double prior_position_sigma,
-                    double prior_rotation_sigma_deg) {
+PairTolerance PairToleranceFromPriors(const MatchingOptions& o, const Camera& camera, double prior_position_sigma,
+                                      double prior_rotation_sigma_deg) {
   const double f = std::max(camera.fx(), camera.fy());
   // Two independent frame errors add up (√2); a rotation error moves rays by its angle, a
   // position error by itself over the depth.
   const double pose = std::sqrt(2.0) * (prior_rotation_sigma_deg * M_PI / 180.0 + prior_position_sigma / o.scene_depth);
-  return o.epipolar_sigmas * pose + 2.0 * o.ransac_threshold_px / f;
+  PairTolerance t;
+  t.sampson = o.epipolar_sigmas * pose + 2.0 * o.ransac_threshold_px / f;
+  // 1 degree on top: the essential matrix of a short baseline has its own rotation error.
+  t.rotation_deg = o.epipolar_sigmas * std::sqrt(2.0) * prior_rotation_sigma_deg + 1.0;
+  t.position_m = o.epipolar_sigmas * std::sqrt(2.0) * prior_position_sigma;
+  return t;
 }
 
 PairMatches MatchPair(const MatchingOptions& o, const Reconstruction& rec, int i1, int i2, const cv::Mat& d1,
-                      const cv::Mat& d2, double gate) {
+                      const cv::Mat& d2, const PairTolerance& tolerance) {
   PairMatches out{i1, i2, {}};
   if (d1.rows < 2 || d2.rows < 2) return out;
   cv::Ptr<cv::DescriptorMatcher> matcher;
@@ -135,7 +141,7 @@ PairMatches MatchPair(const MatchingOptions& o, const Reconstruction& rec, int i
   for (const auto& m : knn) {
     if (m.size() < 2 || m[0].distance > o.ratio * m[1].distance) continue;
     const int a = m[0].queryIdx, b = m[0].trainIdx;
-    if (SampsonDistance(e, im1.rays[a], im2.rays[b]) > gate) continue;
+    if (SampsonDistance(e, im1.rays[a], im2.rays[b]) > tolerance.sampson) continue;
     if (used[b] >= 0) {  // two keypoints claim the same partner: neither is trusted
       candidates[used[b]].second = -1;
       continue;
@@ -151,10 +157,36 @@ PairMatches MatchPair(const MatchingOptions& o, const Reconstruction& rec, int i
     p2.emplace_back(im2.rays[b].x(), im2.rays[b].y());
   }
   const double f = std::max(rec.camera.fx(), rec.camera.fy());
+  const cv::Mat eye = cv::Mat::eye(3, 3, CV_64F);
+  // RANSAC draws from OpenCV's thread-local generator: seed it per pair so runs repeat.
+  cv::theRNG().state = 0x9E3779B97F4A7C15ULL ^ (static_cast<std::uint64_t>(i1) << 32 | static_cast<std::uint32_t>(i2));
   cv::Mat mask;
-  const cv::Mat essential = cv::findEssentialMat(p1, p2, cv::Mat::eye(3, 3, CV_64F), cv::RANSAC, 0.999,
-                                                 o.ransac_threshold_px / f, mask);
-  if (essential.empty() || mask.empty()) return out;
+  const cv::Mat essential = cv::findEssentialMat(p1, p2, eye, cv::RANSAC, 0.999, o.ransac_threshold_px / f, mask);
+  if (essential.rows < 3 || mask.empty()) return out;
+  // A repeated texture (the same face on every side of a column) gives a consensus for a
+  // wrong relative pose that the Sampson band alone lets through: RANSAC's pose must agree
+  // with the priors' (cheirality-checked decomposition; it also drops points behind a camera).
+  cv::Mat r_cv, t_cv;
+  if (cv::recoverPose(essential.rowRange(0, 3), p1, p2, eye, r_cv, t_cv, mask) < o.min_matches) return out;
+  Eigen::Matrix3d r;
+  Eigen::Vector3d t;
+  for (int i = 0; i < 3; ++i) {
+    t[i] = t_cv.at<double>(i);
+    for (int j = 0; j < 3; ++j) r(i, j) = r_cv.at<double>(i, j);
+  }
+  const Rigid3d prior = im2.cam_from_world * im1.cam_from_world.Inverse();
+  out.rotation_deviation_deg = RotationAngleDeg(Eigen::Quaterniond(r), prior.rotation);
+  const double baseline = prior.translation.norm();
+  out.direction_deviation_deg =
+      baseline > 0 ? std::acos(std::clamp(t.normalized().dot(prior.translation / baseline), -1.0, 1.0)) * 180.0 / M_PI
+                   : 0.0;
+  const double max_direction_deg =
+      baseline > tolerance.position_m ? std::asin(tolerance.position_m / baseline) * 180.0 / M_PI + tolerance.rotation_deg
+                                      : 180.0;
+  if (out.rotation_deviation_deg > tolerance.rotation_deg || out.direction_deviation_deg > max_direction_deg) {
+    out.prior_conflict = true;
+    return out;
+  }
   for (std::size_t k = 0; k < candidates.size(); ++k) {
     if (mask.at<std::uint8_t>(static_cast<int>(k))) out.matches.push_back(candidates[k]);
   }

@@ -41,16 +41,28 @@ Eigen::Matrix3d EssentialFromPoses(const Rigid3d& cam1_from_world, const Rigid3d
 struct PairMatches {
   int image1 = -1, image2 = -1;
   std::vector<std::pair<int, int>> matches;  // keypoint indices
+  // RANSAC's relative pose contradicted the priors (e.g. a symmetric structure matched face to
+  // face): the pair was dropped. Deviations of that pose from the prior's, for the log.
+  bool prior_conflict = false;
+  double rotation_deviation_deg = 0.0;
+  double direction_deviation_deg = 0.0;
 };
 
-// The Sampson gate on the normalised plane: what prior pose errors (sigmas of the options,
-// RMS over three axes) and `pixel_noise` can explain for two frames.
-double EpipolarGate(const MatchingOptions& options, const Camera& camera, double prior_position_sigma,
-                    double prior_rotation_sigma_deg);
+// What the priors allow a pair to deviate by: the Sampson gate on the normalised plane and
+// the relative rotation (deg) RANSAC may find, from the prior sigmas (RMS over three axes)
+// of two frames. The position sigma also bounds the baseline direction (per pair).
+struct PairTolerance {
+  double sampson = 0.0;
+  double rotation_deg = 0.0;
+  double position_m = 0.0;
+};
+PairTolerance PairToleranceFromPriors(const MatchingOptions& options, const Camera& camera,
+                                      double prior_position_sigma, double prior_rotation_sigma_deg);
 
-// Matches one pair (rays must be filled: UndistortKeypoints).
+// Matches one pair (rays must be filled: UndistortKeypoints). A pair whose essential matrix
+// gives a relative pose outside the tolerance is dropped (prior_conflict, no matches).
 PairMatches MatchPair(const MatchingOptions& options, const Reconstruction& reconstruction, int image1, int image2,
-                      const cv::Mat& descriptors1, const cv::Mat& descriptors2, double epipolar_gate);
+                      const cv::Mat& descriptors1, const cv::Mat& descriptors2, const PairTolerance& tolerance);
 
 // Union-find over matched keypoints; a track with two keypoints in one image is dropped.
 // Replaces reconstruction.points with untriangulated tracks. Returns the tracks dropped.

@@ -15,7 +15,10 @@ void PoseRefinementOptions::Check() const {
   bundle_adjustment.Check();
   MAVIS_CHECK_INPUT(min_depth > 0, "refine.min_depth: {} must be positive", min_depth);
   MAVIS_CHECK_INPUT(gate_shrink > 0 && gate_shrink < 1, "refine.gate_shrink: {} is not in (0, 1)", gate_shrink);
+  MAVIS_CHECK_INPUT(median_gate_factor > 1, "refine.median_gate_factor: {} must exceed 1", median_gate_factor);
   MAVIS_CHECK_INPUT(min_observations >= 3, "refine.min_observations: {} must be at least 3", min_observations);
+  MAVIS_CHECK_INPUT(min_observation_fraction >= 0 && min_observation_fraction < 1,
+                    "refine.min_observation_fraction: {} is not in [0, 1)", min_observation_fraction);
   MAVIS_CHECK_INPUT(tolerance_sigmas > 0, "refine.tolerance_sigmas: {} must be positive", tolerance_sigmas);
 }
 
@@ -45,20 +48,32 @@ void Exclude(RefineImage& image, std::string reason) {
   image.cam_from_world = image.prior_cam_from_world;
 }
 
-// Excludes images with too little support; returns how many it excluded now.
+// Excludes images with too little support, absolute or against the median image (a frame whose
+// prior is far off keeps only the stray matches that happen to fit it); returns how many now.
 int ExcludeWeak(const PoseRefinementOptions& o, Reconstruction& rec) {
   std::vector<int> count(rec.images.size(), 0);
   for (const Point3D& p : rec.points) {
     if (!p.triangulated) continue;
     for (const TrackElement& e : p.inliers) ++count[e.image];
   }
+  std::vector<int> active;
+  for (std::size_t i = 0; i < rec.images.size(); ++i) {
+    if (!rec.images[i].excluded) active.push_back(count[i]);
+  }
+  int needed = o.min_observations;
+  if (!active.empty()) {
+    std::nth_element(active.begin(), active.begin() + active.size() / 2, active.end());
+    needed = std::max(needed, static_cast<int>(std::ceil(o.min_observation_fraction * active[active.size() / 2])));
+  }
   int excluded = 0;
   for (std::size_t i = 0; i < rec.images.size(); ++i) {
     RefineImage& im = rec.images[i];
-    if (im.excluded || count[i] >= o.min_observations) continue;
+    if (im.excluded || count[i] >= needed) continue;
     Exclude(im, im.keypoints.empty()
                     ? std::string("no features")
-                    : fmt::format("{} triangulated observations, {} needed", count[i], o.min_observations));
+                    : fmt::format("{} triangulated observations, {} needed ({} x the median frame's, at least {}); "
+                                  "a prior far off or too little overlap",
+                                  count[i], needed, o.min_observation_fraction, o.min_observations));
     ++excluded;
   }
   return excluded;
@@ -111,6 +126,16 @@ PoseRefinementResult RefinePoses(const PoseRefinementOptions& o, Reconstruction&
   for (int round = 0; final_rounds < 2 && round < 20; ++round) {
     tri.max_reprojection_error = gate;
     result.triangulation = TriangulatePoints(tri, rec);
+    if (round == 0) {
+      const double robust_gate = std::max(final_gate, o.median_gate_factor * ComputeReprojectionStats(rec).median);
+      if (robust_gate < gate) {
+        spdlog::info("refine round 0: gate {:.1f} px from the priors, {:.1f} px from the median residual", gate,
+                     robust_gate);
+        gate = robust_gate;
+        tri.max_reprojection_error = gate;
+        result.triangulation = TriangulatePoints(tri, rec);
+      }
+    }
     ExcludeWeak(o, rec);
     std::vector<std::size_t> inliers;
     for (const Point3D& p : rec.points) inliers.push_back(p.triangulated ? p.inliers.size() : 0);

@@ -16,12 +16,17 @@ struct PoseRefinementOptions {
   BundleAdjustmentOptions bundle_adjustment;
   double min_depth = 0.5;        // m, nearest scene depth; scales the first, prior-driven error gate
   double gate_shrink = 0.25;     // each round multiplies the error gate by this down to the final one
+  // The first gate is at most this many median residuals: the few outliers beyond it (mismatches
+  // the prior-driven gate lets in) would drag the adjustment along its weak, gauge-like directions.
+  double median_gate_factor = 4.0;
   int min_observations = 20;     // inlier observations a frame needs to be refined
+  double min_observation_fraction = 0.1;  // ... and at least this share of the median frame's
   double tolerance_sigmas = 4.0; // a frame moving further from its prior than this many sigmas is reverted
   void Check() const;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PoseRefinementOptions, triangulation, bundle_adjustment, min_depth,
-                                                gate_shrink, min_observations, tolerance_sigmas)
+                                                gate_shrink, median_gate_factor, min_observations,
+                                                min_observation_fraction, tolerance_sigmas)
 
 struct PoseRefinementResult {
   std::vector<BundleAdjustmentSummary> rounds;

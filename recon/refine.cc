@@ -251,25 +251,34 @@ nlohmann::json RunRefine(const RefineOptions& options, const fs::path& log_dir, 
   UndistortKeypoints(rec);
   const std::vector<std::pair<int, int>> pairs = SelectPairs(options.matching, rec);
   const BundleAdjustmentOptions& ba = options.refinement.bundle_adjustment;
-  const double gate = EpipolarGate(options.matching, rec.camera, ba.prior_position_sigma, ba.prior_rotation_sigma_deg);
+  const PairTolerance tolerance =
+      PairToleranceFromPriors(options.matching, rec.camera, ba.prior_position_sigma, ba.prior_rotation_sigma_deg);
   std::vector<PairMatches> matches(pairs.size());
   {
     Progress progress("matching", static_cast<std::int64_t>(pairs.size()));
     ParallelFor(pairs.size(), [&](std::size_t begin, std::size_t end) {
       for (std::size_t k = begin; k < end; ++k) {
         const auto [a, b] = pairs[k];
-        matches[k] = MatchPair(options.matching, rec, a, b, descriptors[a], descriptors[b], gate);
+        matches[k] = MatchPair(options.matching, rec, a, b, descriptors[a], descriptors[b], tolerance);
         progress.Add();
       }
     });
     progress.Finish();
   }
   descriptors.clear();
-  int verified_pairs = 0;
-  for (const PairMatches& m : matches) verified_pairs += !m.matches.empty();
+  int verified_pairs = 0, prior_conflicts = 0;
+  for (const PairMatches& m : matches) {
+    verified_pairs += !m.matches.empty();
+    if (!m.prior_conflict) continue;
+    ++prior_conflicts;
+    spdlog::debug("refine: pair {}-{} dropped: its relative pose is {:.1f} deg / {:.1f} deg (direction) off the priors'",
+                  rec.images[m.image1].frame_id, rec.images[m.image2].frame_id, m.rotation_deviation_deg,
+                  m.direction_deviation_deg);
+  }
   const int conflicting_tracks = BuildTracks(matches, rec);
-  spdlog::info("refine: {} candidate pairs, {} verified, {} tracks ({} dropped as inconsistent)", pairs.size(),
-               verified_pairs, rec.points.size(), conflicting_tracks);
+  spdlog::info("refine: {} candidate pairs, {} verified, {} dropped as contradicting the priors, {} tracks ({} dropped "
+               "as inconsistent)",
+               pairs.size(), verified_pairs, prior_conflicts, rec.points.size(), conflicting_tracks);
   timings["matching"] = Seconds(t0);
 
   // Bundle adjustment.
@@ -373,6 +382,7 @@ nlohmann::json RunRefine(const RefineOptions& options, const fs::path& log_dir, 
       {"dropped_by_triage", dropped_by_triage},
       {"candidate_pairs", pairs.size()},
       {"verified_pairs", verified_pairs},
+      {"prior_conflict_pairs", prior_conflicts},
       {"tracks", rec.points.size()},
       {"points", sparse.size()},
       {"refined", refinement.refined},

@@ -151,11 +151,11 @@ cv::Mat RenderSyntheticColumn(const SyntheticSceneOptions& o, const Rigid3d& cam
           if (t > 0 && z >= 0 && z <= o.column_height) {
             t_hit = t;
             const Eigen::Vector3d p = c + t * d;
-            const double u = std::atan2(p.y(), p.x()) / (2 * M_PI) * texture.cols;
+            const double u = std::atan2(p.y(), p.x()) / (2 * M_PI) * texture.cols * o.texture_repeats;
             value = Sample(texture, u, z * texels_per_metre);
           }
         }
-        if (t_hit < 0 && d.z() < -1e-9) {
+        if (o.floor && t_hit < 0 && d.z() < -1e-9) {
           const Eigen::Vector3d p = c + (-c.z() / d.z()) * d;  // the floor z = 0
           value = 0.6 * Sample(texture, p.x() * texels_per_metre + 300.0, p.y() * texels_per_metre + 100.0);
         }

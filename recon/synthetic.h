@@ -21,6 +21,9 @@ struct SyntheticSceneOptions {
   int num_points = 3000;            // on the column surface
   int num_floor_points = 1500;      // on the floor between the column and the orbit
   double max_incidence_deg = 60.0;  // a point is not seen more obliquely than this (as features)
+  int texture_repeats = 1;          // copies of the column texture around it (4: the 90° symmetry of a
+                                    // square column with the same face on every side, as in the sites)
+  bool floor = true;                // RenderSyntheticColumn draws the textured floor
   Camera camera = Camera::OpenCV(640, 480, 480, 480, 320.5, 239.5, -0.12, 0.03, 4e-4, -3e-4);
   double pixel_noise = 0.3;         // px, per axis
   double position_noise = 0.05;     // m, RMS magnitude of the prior's error

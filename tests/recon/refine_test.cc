@@ -98,14 +98,21 @@ TEST_F(RefineStage, RefinesRenderedCaptureAndWritesOutputs) {
   EXPECT_LT(refined["median_deg"].get<double>(), 0.4 * prior["median_deg"].get<double>());
   EXPECT_LT(m["reprojection"]["mean_px"].get<double>(), 0.5);
   // The blank frame and the far-off one are reported and left at their priors; the rest refine.
+  const std::vector<TimedPose> poses = ReadTum(root_ / "out" / "poses.tum");
+  const std::vector<TimedPose> priors = ReadTum(root_ / "log" / "poses.tum");
+  const std::vector<TimedPose> truth = ReadTum(root_ / "log" / "poses_gt.tum");
+  std::printf("frame 10: refined %.3f m / %.2f deg from truth, prior %.3f m / %.2f deg\n",
+              (poses[10].pose.translation - truth[10].pose.translation).norm(),
+              RotationAngleDeg(poses[10].pose.rotation, truth[10].pose.rotation),
+              (priors[10].pose.translation - truth[10].pose.translation).norm(),
+              RotationAngleDeg(priors[10].pose.rotation, truth[10].pose.rotation));
+  std::printf("unrefined %s\n", m["unrefined"].dump().c_str());
   ASSERT_EQ(m["unrefined"].size(), 2u) << m["unrefined"].dump();
   EXPECT_EQ(m["unrefined"][0]["frame"], 5);
   EXPECT_EQ(m["unrefined"][0]["reason"], "no features");
   EXPECT_EQ(m["unrefined"][1]["frame"], 10);
   EXPECT_EQ(m["refined"], 34);
 
-  const std::vector<TimedPose> poses = ReadTum(root_ / "out" / "poses.tum");
-  const std::vector<TimedPose> priors = ReadTum(root_ / "log" / "poses.tum");
   ASSERT_EQ(poses.size(), 36u);
   EXPECT_LT((poses[10].pose.translation - priors[10].pose.translation).norm(), 1e-9);
   const ColmapModel model = ReadColmapText(root_ / "out" / "sparse");
