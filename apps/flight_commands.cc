@@ -1,4 +1,5 @@
-// `mavis plan`: scan paths for the column and wall instances of a site (flight/mission/plan_stage.h).
+// `mavis plan` and `mavis fly`: scan paths, and the closed-loop mission over them (flight/mission/).
+#include <algorithm>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -9,9 +10,9 @@
 #include "apps/command.h"
 #include "core/error.h"
 #include "core/fs.h"
-#include "datasets/mesh_sampling.h"
 #include "datasets/point_cloud.h"
 #include "datasets/site.h"
+#include "flight/mission/fly.h"
 #include "flight/mission/plan_stage.h"
 #include "flight/planning/voxel_map.h"
 
@@ -21,7 +22,7 @@ namespace {
 namespace fs = std::filesystem;
 
 struct PlanCommandOptions {
-  std::string site, instances, out, map, camera = "1280,960,900,900,640,480", start;
+  std::string site, instances, out, map, camera, start;
   PlanOptions plan;
 };
 
@@ -40,75 +41,24 @@ std::vector<double> ParseNumbers(const std::string& text, std::size_t count, con
   return values;
 }
 
-std::vector<SiteInstance> ReadInstances(const fs::path& file) {
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(ReadTextFile(file));
-  } catch (const nlohmann::json::exception& e) {
-    ThrowInput("{}: not valid JSON ({})", file.string(), e.what());
-  }
-  MAVIS_CHECK_INPUT(j.contains("instances") && j["instances"].is_array(), "{}: missing array 'instances'",
-                    file.string());
-  std::vector<SiteInstance> out;
-  for (std::size_t i = 0; i < j["instances"].size(); ++i)
-    out.push_back(InstanceFromJson(j["instances"][i], file.string() + ": instances[" + std::to_string(i) + "]"));
-  return out;
-}
 
 void RunPlan(const PlanCommandOptions& o) {
-  const fs::path site_dir(o.site);
   RequireExisting(o.site, "--site");
-  const fs::path instances_file = o.instances.empty() ? site_dir / "site.json" : fs::path(o.instances);
+  const fs::path instances_file = o.instances.empty() ? fs::path(o.site) / "site.json" : fs::path(o.instances);
   RequireExisting(instances_file.string(), "--instances");
-  const std::vector<SiteInstance> instances = ReadInstances(instances_file);
-  const std::vector<double> c = ParseNumbers(o.camera, 6, "--camera");
-  const Camera camera = Camera::Pinhole(static_cast<int>(c[0]), static_cast<int>(c[1]), c[2], c[3], c[4], c[5]);
+  Camera camera = DefaultPlanCamera();
+  if (!o.camera.empty()) {
+    const std::vector<double> c = ParseNumbers(o.camera, 6, "--camera");
+    camera = Camera::Pinhole(static_cast<int>(c[0]), static_cast<int>(c[1]), c[2], c[3], c[4], c[5]);
+  }
   PlanOptions options = o.plan;
   if (!o.start.empty()) {
     const std::vector<double> s = ParseNumbers(o.start, 3, "--start");
     options.has_start = true;
     options.start = Eigen::Vector3d(s[0], s[1], s[2]);
   }
-  options.Check();
-  // Prior map: --map, else the survey's map.ply beside the site, else points sampled on the mesh.
-  fs::path map_file = o.map;
-  if (map_file.empty() && fs::exists(site_dir.parent_path() / "survey" / "map.ply"))
-    map_file = site_dir.parent_path() / "survey" / "map.ply";
-  LabelledCloud cloud;
-  if (!map_file.empty()) {
-    RequireExisting(map_file.string(), "--map");
-    cloud = ReadCloud(map_file);
-    spdlog::info("plan: prior map {} ({} points)", map_file.string(), cloud.size());
-  } else {
-    MeshSamplingOptions sampling;
-    sampling.density = 100.0;
-    cloud = SampleSite(ReadSite(site_dir), sampling);
-    spdlog::info("plan: no prior map, sampled {} points on the site mesh", cloud.size());
-  }
-  // Wall points per instance: the segmentation beside the instances file, else the map's ids.
-  LabelledCloud segments;
-  const fs::path segments_file = instances_file.parent_path() / "segments.ply";
-  if (fs::exists(segments_file)) segments = ReadCloud(segments_file);
-  const LabelledCloud& labelled = segments.has_instances() ? segments : cloud;
-  std::map<int, std::vector<Eigen::Vector3d>> instance_points;
-  if (labelled.has_instances())
-    for (std::size_t i = 0; i < labelled.size(); ++i)
-      if (labelled.instance[i] >= 0) instance_points[labelled.instance[i]].push_back(labelled.points[i].cast<double>());
-  std::vector<Eigen::Vector3d> points;
-  points.reserve(cloud.size());
-  double z_min = std::numeric_limits<double>::infinity(), z_max = -z_min;
-  for (const auto& p : cloud.points) {
-    points.push_back(p.cast<double>());
-    z_min = std::min(z_min, points.back().z());
-    z_max = std::max(z_max, points.back().z());
-  }
-  MAVIS_CHECK_INPUT(!points.empty(), "plan: the prior map has no points");
-  const VoxelMap world = BuildWorldModel(points, options.resolution, options.inflation);
-  const MissionPlan plan = PlanMission(instances, camera, instance_points, world, z_min, z_max, options);
-  MAVIS_CHECK_INPUT(!plan.instances.empty(), "{}: no column or wall instances to plan for", instances_file.string());
-  WritePlan(plan, camera, options, o.out);
-  spdlog::info("plan: {} instances, scan {:.1f} m, transit {:.1f} m, D {:.2f} m -> {}", plan.instances.size(),
-               plan.scan_length, plan.transit_length, plan.instances.front().path.distance, o.out);
+  if (!o.map.empty()) RequireExisting(o.map, "--map");
+  PlanFromFiles(options, camera, o.site, instances_file, o.map, o.out);
 }
 
 void Setup(CLI::App& app) {
@@ -118,7 +68,7 @@ void Setup(CLI::App& app) {
   cmd->add_option("--instances", opts->instances, "instances.json from segment (default: the site's site.json)");
   cmd->add_option("--out", opts->out, "Output folder")->required();
   cmd->add_option("--map", opts->map, "Prior map PLY (default SITE/../survey/map.ply if present, else mesh samples)");
-  cmd->add_option("--camera", opts->camera, "Pinhole camera W,H,FX,FY,CX,CY")->capture_default_str();
+  cmd->add_option("--camera", opts->camera, "Pinhole camera W,H,FX,FY,CX,CY (default 1280,960,900,900,640,480)");
   cmd->add_option("--gsd", opts->plan.scan.gsd_mm_per_px, "Target ground sample distance, mm/px")->capture_default_str();
   cmd->add_option("--distance", opts->plan.scan.shooting_distance, "Shooting distance D in metres (overrides --gsd)");
   cmd->add_option("--overlap", opts->plan.scan.overlap_turns, "Overlap between spiral turns / wall rows")
@@ -132,6 +82,58 @@ void Setup(CLI::App& app) {
 }
 
 MAVIS_COMMAND(40, Setup);
+
+struct FlyCommandOptions {
+  std::string site, plan, out, instances, classes, pose_noise = "0,0";
+  FlyOptions fly;
+};
+
+void SetupFly(CLI::App& app) {
+  auto o = std::make_shared<FlyCommandOptions>();
+  auto* cmd = app.add_subcommand("fly", "Closed-loop mission over a plan: exploration and scans -> capture log");
+  cmd->add_option("--site", o->site, "Site folder")->required();
+  cmd->add_option("--plan", o->plan, "Plan folder (plan.json, paths/)")->required();
+  cmd->add_option("--out", o->out, "Output capture log folder")->required();
+  cmd->add_option("--instances", o->instances, "Fly only these instance ids, comma-separated");
+  cmd->add_option("--classes", o->classes, "Fly only these classes (column,wall)");
+  cmd->add_option("--max", o->fly.max_instances, "At most this many instances (plan order)")->capture_default_str();
+  cmd->add_option("--map", o->fly.map, "Prior map PLY (default SITE/../survey/map.ply, else mesh samples)");
+  cmd->add_option("--camera-scale", o->fly.camera_scale, "Plan camera resolution factor")->capture_default_str();
+  cmd->add_option("--width", o->fly.capture.width, "Image width (overrides --camera-scale, with --height, --hfov)");
+  cmd->add_option("--height", o->fly.capture.height, "Image height");
+  cmd->add_option("--hfov", o->fly.capture.hfov_deg, "Horizontal field of view with --width/--height, degrees");
+  cmd->add_option("--fps", o->fly.capture.fps, "Camera frames per second during scans")->capture_default_str();
+  cmd->add_option("--subframes", o->fly.capture.subframes, "Renders per exposure (motion blur)")->capture_default_str();
+  cmd->add_option("--exposure", o->fly.capture.exposure, "Exposure, seconds")->capture_default_str();
+  cmd->add_option("--pose-noise", o->pose_noise, "Error of poses.tum: RMS METRES,DEGREES")->capture_default_str();
+  cmd->add_option("--seed", o->fly.capture.seed, "Seed of images, sensors and gusts")->capture_default_str();
+  cmd->add_option("--transit-speed", o->fly.transit_speed, "m/s between instances")->capture_default_str();
+  cmd->add_option("--scan-speed", o->fly.scan_speed, "m/s along scan paths")->capture_default_str();
+  cmd->add_option("--inflation", o->fly.inflation, "World model inflation, metres")->capture_default_str();
+  cmd->add_option("--tau", o->fly.exploration.tau, "Exploration rate before scanning")->capture_default_str();
+  cmd->add_flag("!--no-explore", o->fly.explore, "Skip exploration");
+  cmd->add_flag("--lidar", o->fly.capture.lidar, "Write LiDAR frames into the log (large)");
+  cmd->add_flag("!--no-imu", o->fly.capture.imu, "Do not write imu.csv");
+  cmd->callback([o] {
+    RequireExisting(o->site, "--site");
+    RequireExisting(o->plan, "--plan");
+    FlyOptions fly = o->fly;
+    if (!o->instances.empty())
+      for (double v : ParseNumbers(o->instances, std::count(o->instances.begin(), o->instances.end(), ',') + 1,
+                                   "--instances"))
+        fly.instances.push_back(static_cast<int>(v));
+    std::stringstream ss(o->classes);
+    for (std::string c; std::getline(ss, c, ',');)
+      if (!c.empty()) fly.classes.push_back(c);
+    const std::vector<double> noise = ParseNumbers(o->pose_noise, 2, "--pose-noise");
+    fly.capture.pose_noise_m = noise[0];
+    fly.capture.pose_noise_deg = noise[1];
+    fly.quadrotor.seed = fly.capture.seed + 1;
+    RunFly(fly, o->site, o->plan, o->out);
+  });
+}
+
+MAVIS_COMMAND(41, SetupFly);
 
 }  // namespace
 }  // namespace mavis

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <memory>
 #include <random>
 #include <string>
 #include <thread>
@@ -13,7 +14,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include "capture/raycaster.h"
 #include "core/fs.h"
+#include "datasets/mesh_sampling.h"
+#include "datasets/site_generator.h"
 #include "flight/control/flight_sim.h"
 #include "flight/planning/trajectory_optimizer.h"
 
@@ -48,7 +52,24 @@ struct TestMap {
   Eigen::AlignedBox3d bounds;
   double inflation = 0.3;
   VoxelMap world{0.1};
+  // Generated sites: the mesh ray cast for the true clearance (98 directions, so a contact is a
+  // clearance under `contact`, the distance a 5 ms sample can skip at 2 m/s) and face normals
+  // to tell points inside closed solids.
+  std::shared_ptr<const SiteRaycaster> raycaster;
+  std::vector<Eigen::Vector3f> face_normals;
+  double contact = 0.0;
+  bool Inside(const Eigen::Vector3d& p) const {
+    for (float dz : {1.0f, -1.0f}) {
+      const Eigen::Vector3f o = p.cast<float>(), d(0, 0, dz);
+      float t;
+      std::uint32_t f;
+      raycaster->Intersect(1, &o, &d, 0.0f, 1e4f, &t, &f);
+      if (f != kNoHit && face_normals[f].dot(d) > 0) return true;  // the back of a face: inside
+    }
+    return false;
+  }
   double Clearance(const Eigen::Vector3d& p) const {
+    if (raycaster) return Inside(p) ? -1.0 : raycaster->Clearance(p, 5.0);
     double d = std::numeric_limits<double>::infinity();
     for (const Box& b : boxes) d = std::min(d, b.Distance(p));
     return d;
@@ -116,6 +137,31 @@ TestMap NarrowTunnel() {
     m.boxes.push_back({{x - 0.1, y0, 2.2}, {x + 0.1, y0 + door, 3}});
   }
   m.Build();
+  return m;
+}
+
+// A generated site (`mavis site generate --preset NAME`): world model from mesh samples
+// (400 /m², inflation 0.3 m), the true geometry is the mesh.
+TestMap SiteMap(const std::string& preset) {
+  SiteOptions site_options;
+  site_options.preset = preset;
+  site_options.texture_size = 64;
+  const Site site = GenerateSite(site_options);
+  TestMap m;
+  m.name = preset + " preset";
+  m.bounds = Eigen::AlignedBox3d(site.bounds_min, site.bounds_max);
+  MeshSamplingOptions sampling;
+  sampling.density = 400.0;
+  const LabelledCloud cloud = SampleSite(site, sampling);
+  std::vector<Eigen::Vector3d> points;
+  points.reserve(cloud.size());
+  for (const auto& p : cloud.points) points.push_back(p.cast<double>());
+  m.world = BuildWorldModel(points, 0.1, m.inflation);
+  m.raycaster = std::make_shared<SiteRaycaster>(site.mesh);
+  for (const Eigen::Vector3i& f : site.mesh.faces)
+    m.face_normals.push_back(
+        (site.mesh.vertices[f[1]] - site.mesh.vertices[f[0]]).cross(site.mesh.vertices[f[2]] - site.mesh.vertices[f[0]]).normalized());
+  m.contact = 0.02;
   return m;
 }
 
@@ -262,7 +308,7 @@ nlohmann::json RandomPairs(const TestMap& map, int pairs, unsigned seed) {
       if (!map.world.Blocked(p) && map.Clearance(p) > map.inflation + 0.1) return p;
     }
   };
-  int success = 0, collisions = 0, over_v = 0, over_a = 0;
+  int success = 0, collisions = 0, over_v = 0, over_a = 0, no_route = 0;
   double worst_v = 0, worst_a = 0, min_clearance = std::numeric_limits<double>::infinity();
   std::vector<double> ms, lengths;
   for (int i = 0; i < pairs; ++i) {
@@ -275,6 +321,9 @@ nlohmann::json RandomPairs(const TestMap& map, int pairs, unsigned seed) {
     const bool ok = planner.PlanToGoal(map.world, start, goal, &traj, &stats);
     ms.push_back(stats.t_generate_ms + stats.t_optimize_ms + stats.t_astar_ms);
     if (!ok) {
+      // No control points: the global A* found no route in the inflated map (search box and
+      // expansion caps included), as opposed to an optimiser that could not clear the obstacles.
+      no_route += stats.control_points == 0;
       if (std::getenv("MAVIS_DEBUG"))
         std::printf("  fail %d: rebounds %d astar %.1f ms cps %d len %.2f\n", i, stats.rebounds, stats.t_astar_ms,
                     stats.control_points, stats.length);
@@ -283,18 +332,19 @@ nlohmann::json RandomPairs(const TestMap& map, int pairs, unsigned seed) {
     ++success;
     lengths.push_back(stats.length);
     const TrajectoryCheck c = Check(map, traj);
-    collisions += c.min_clearance <= 0.0;
+    collisions += c.min_clearance <= map.contact;
     min_clearance = std::min(min_clearance, c.min_clearance);
     worst_v = std::max(worst_v, c.max_speed / options.max_velocity);
     worst_a = std::max(worst_a, c.max_acceleration / options.max_acceleration);
     over_v += c.max_speed > 1.1 * options.max_velocity;
     over_a += c.max_acceleration > 1.1 * options.max_acceleration;
   }
-  std::printf("%-10s success %d/%d  collisions %d  min clearance %.3f m  v/vmax %.3f  a/amax %.3f  median %.2f ms\n",
-              map.name.c_str(), success, pairs, collisions, min_clearance, worst_v, worst_a, Median(ms));
+  std::printf("%-10s success %d/%d (no route %d)  collisions %d  min clearance %.3f m  v/vmax %.3f  a/amax %.3f  median %.2f ms\n",
+              map.name.c_str(), success, pairs, no_route, collisions, min_clearance, worst_v, worst_a, Median(ms));
   return {{"map", map.name},
           {"pairs", pairs},
           {"success", success},
+          {"no_route", no_route},
           {"collisions", collisions},
           {"min_true_clearance", min_clearance},
           {"inflation", map.inflation},
@@ -369,6 +419,7 @@ int main(int argc, char** argv) {
   if (!std::getenv("MAVIS_SKIP_TABLE")) result["planning_table"] = PaperTable(200);
   if (std::getenv("MAVIS_ONLY_TABLE")) return 0;
   result["random_pairs"] = {RandomPairs(ClutteredHall(), 100, 1), RandomPairs(NarrowTunnel(), 100, 2)};
+  for (const char* preset : {"paper", "tunnel"}) result["random_pairs"].push_back(RandomPairs(SiteMap(preset), 100, 3));
   result["tracking"] = Tracking();
   WriteFileAtomic(out, result.dump(2) + "\n");
   std::printf("wrote %s\n", out.c_str());

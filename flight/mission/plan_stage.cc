@@ -4,8 +4,12 @@
 #include <cmath>
 #include <limits>
 
+#include <spdlog/spdlog.h>
+
 #include "core/error.h"
 #include "core/fs.h"
+#include "datasets/point_cloud.h"
+#include "datasets/mesh_sampling.h"
 #include "datasets/tum.h"
 #include "flight/planning/astar.h"
 #include "flight/planning/exploration.h"
@@ -90,6 +94,23 @@ MissionPlan PlanMission(const std::vector<SiteInstance>& instances, const Camera
   return plan;
 }
 
+LabelledCloud LoadPriorMap(const std::filesystem::path& site_dir, const std::filesystem::path& map_file) {
+  std::filesystem::path file = map_file;
+  if (file.empty() && std::filesystem::exists(site_dir.parent_path() / "survey" / "map.ply"))
+    file = site_dir.parent_path() / "survey" / "map.ply";
+  if (!file.empty()) {
+    MAVIS_CHECK_INPUT(std::filesystem::exists(file), "prior map: {} does not exist", file.string());
+    LabelledCloud cloud = ReadCloud(file);
+    spdlog::info("prior map {} ({} points)", file.string(), cloud.size());
+    return cloud;
+  }
+  MeshSamplingOptions sampling;
+  sampling.density = 100.0;
+  LabelledCloud cloud = SampleSite(ReadSite(site_dir), sampling);
+  spdlog::info("no prior map, sampled {} points on the site mesh", cloud.size());
+  return cloud;
+}
+
 nlohmann::json PlanToJson(const MissionPlan& plan, const Camera& camera, const PlanOptions& options) {
   nlohmann::json j;
   j["version"] = 1;
@@ -122,7 +143,8 @@ nlohmann::json PlanToJson(const MissionPlan& plan, const Camera& camera, const P
                      {"scan_length", p.path.Length()},
                      {"transit_length", p.transit_length},
                      {"transit_found", p.transit_found},
-                     {"transit", transit}});
+                     {"transit", transit},
+                     {"instance", InstanceToJson(p.instance)}});
   }
   j["order"] = order;
   j["scan_length"] = plan.scan_length;
@@ -146,6 +168,57 @@ void WritePlan(const MissionPlan& plan, const Camera& camera, const PlanOptions&
   }
   WriteFileAtomic(staging.path() / "plan.json", PlanToJson(plan, camera, options).dump(2) + "\n");
   staging.Commit();
+}
+
+std::vector<SiteInstance> ReadInstancesFile(const std::filesystem::path& file) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(ReadTextFile(file));
+  } catch (const nlohmann::json::exception& e) {
+    ThrowInput("{}: not valid JSON ({})", file.string(), e.what());
+  }
+  MAVIS_CHECK_INPUT(j.contains("instances") && j["instances"].is_array(), "{}: missing array 'instances'",
+                    file.string());
+  std::vector<SiteInstance> out;
+  for (std::size_t i = 0; i < j["instances"].size(); ++i)
+    out.push_back(InstanceFromJson(j["instances"][i], file.string() + ": instances[" + std::to_string(i) + "]"));
+  return out;
+}
+
+nlohmann::json PlanFromFiles(const PlanOptions& options, const Camera& camera, const std::filesystem::path& site_dir,
+                             const std::filesystem::path& instances_file, const std::filesystem::path& map_file,
+                             const std::filesystem::path& out_dir) {
+  options.Check();
+  const std::vector<SiteInstance> instances = ReadInstancesFile(instances_file);
+  const LabelledCloud cloud = LoadPriorMap(site_dir, map_file);
+  // Wall points per instance: the segmentation beside the instances file, else the map's ids.
+  LabelledCloud segments;
+  const std::filesystem::path segments_file = instances_file.parent_path() / "segments.ply";
+  if (std::filesystem::exists(segments_file)) segments = ReadCloud(segments_file);
+  const LabelledCloud& labelled = segments.has_instances() ? segments : cloud;
+  std::map<int, std::vector<Eigen::Vector3d>> instance_points;
+  if (labelled.has_instances())
+    for (std::size_t i = 0; i < labelled.size(); ++i)
+      if (labelled.instance[i] >= 0) instance_points[labelled.instance[i]].push_back(labelled.points[i].cast<double>());
+  std::vector<Eigen::Vector3d> points;
+  points.reserve(cloud.size());
+  double z_min = std::numeric_limits<double>::infinity(), z_max = -z_min;
+  for (const auto& p : cloud.points) {
+    points.push_back(p.cast<double>());
+    z_min = std::min(z_min, points.back().z());
+    z_max = std::max(z_max, points.back().z());
+  }
+  MAVIS_CHECK_INPUT(!points.empty(), "plan: the prior map has no points");
+  const VoxelMap world = BuildWorldModel(points, options.resolution, options.inflation);
+  const MissionPlan plan = PlanMission(instances, camera, instance_points, world, z_min, z_max, options);
+  MAVIS_CHECK_INPUT(!plan.instances.empty(), "{}: no column or wall instances to plan for", instances_file.string());
+  WritePlan(plan, camera, options, out_dir);
+  spdlog::info("plan: {} instances, scan {:.1f} m, transit {:.1f} m, D {:.2f} m -> {}", plan.instances.size(),
+               plan.scan_length, plan.transit_length, plan.instances.front().path.distance, out_dir.string());
+  return {{"instances", plan.instances.size()},
+          {"scan_m", plan.scan_length},
+          {"transit_m", plan.transit_length},
+          {"distance_m", plan.instances.front().path.distance}};
 }
 
 }  // namespace mavis

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/camera.h"
+#include "datasets/point_cloud.h"
 #include "datasets/site.h"
 #include "flight/planning/scan_path.h"
 #include "flight/planning/trajectory_optimizer.h"
@@ -26,6 +27,16 @@ struct PlanOptions {
   Eigen::Vector3d start = Eigen::Vector3d::Zero();
   void Check() const;
 };
+
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ScanPathOptions, gsd_mm_per_px, shooting_distance, min_distance,
+                                                max_distance, overlap_turns, overlap_strips, ground_margin, roof_margin,
+                                                min_waypoints_per_turn, level_ends)
+// A batch config's plan options (a start point is a command-line option only).
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PlanOptions, scan, resolution, inflation, transit_speed, scan_speed)
+
+// The camera scan paths are planned for unless told otherwise (W, H, fx, fy, cx, cy); the
+// flight renders it scaled by FlyOptions::camera_scale.
+inline Camera DefaultPlanCamera() { return Camera::Pinhole(1280, 960, 900, 900, 640, 480); }
 
 struct InstancePlan {
   SiteInstance instance;
@@ -52,6 +63,20 @@ void SafeBand(const std::vector<SiteInstance>& instances, double z_min, double z
 MissionPlan PlanMission(const std::vector<SiteInstance>& instances, const Camera& camera,
                         const std::map<int, std::vector<Eigen::Vector3d>>& instance_points, const VoxelMap& world,
                         double z_min, double z_max, const PlanOptions& options);
+
+// The prior map for planning: `map_file` when given, else SITE/../survey/map.ply when present,
+// else points sampled on the site mesh (100 /m²).
+LabelledCloud LoadPriorMap(const std::filesystem::path& site_dir, const std::filesystem::path& map_file);
+
+// The instances of an instances.json (segment's) or site.json; throws InputError naming the entry.
+std::vector<SiteInstance> ReadInstancesFile(const std::filesystem::path& file);
+
+// The whole `plan` stage from files: the instances of `instances_file`, wall points from the
+// segments.ply beside it (else the map's instance ids), the prior map (LoadPriorMap), and
+// WritePlan into `out_dir`. Returns a summary (instances, scan and transit lengths, D).
+nlohmann::json PlanFromFiles(const PlanOptions& options, const Camera& camera, const std::filesystem::path& site_dir,
+                             const std::filesystem::path& instances_file, const std::filesystem::path& map_file,
+                             const std::filesystem::path& out_dir);
 
 // paths/<id>.tum (world_from_cam, timestamps at scan_speed along the path) and plan.json;
 // written in a staging folder and renamed onto `out_dir`.

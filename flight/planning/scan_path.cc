@@ -64,12 +64,16 @@ ScanPath ColumnSpiral(const SiteInstance& column, const Camera& camera, double h
   path.turns = n;
   path.per_turn = m;
   const Eigen::Vector2d c = column.centre.head<2>();
-  for (int i = 0; i <= m * n; ++i) {
+  // level_ends: two more turns, the climb shifted by one turn and clamped to the band, so the
+  // first and last turns are level and every bearing is seen at h_min and at h_max.
+  const int extra = options.level_ends ? 2 : 0;
+  const double shift = options.level_ends ? 1.0 : 0.0;
+  for (int i = 0; i <= m * (n + extra); ++i) {
     const double theta = 2.0 * M_PI * i / m;
     const double a = theta + start_angle;
     ScanWaypoint w;
-    w.position = Eigen::Vector3d(c.x() + r_spiral * std::cos(a), c.y() + r_spiral * std::sin(a),
-                                 (h_max - h_min) / (2.0 * M_PI * n) * theta + h_min);
+    const double z = std::clamp((h_max - h_min) / n * (theta / (2.0 * M_PI) - shift) + h_min, h_min, h_max);
+    w.position = Eigen::Vector3d(c.x() + r_spiral * std::cos(a), c.y() + r_spiral * std::sin(a), z);
     w.yaw = std::remainder(a + M_PI, 2.0 * M_PI);
     path.waypoints.push_back(w);
   }
@@ -207,21 +211,17 @@ ScanPath WallCoverage(const SiteInstance& wall, const std::vector<Eigen::Vector3
   const int cols = static_cast<int>(hs.size()), rows = static_cast<int>(vs.size());
   std::vector<std::vector<bool>> free_cells(rows, std::vector<bool>(cols, false));
   std::vector<Eigen::Vector2d> cell_st(rows * cols);
-  bool any_free = false;
+  // Cells above or below the band move to its edge (a row just outside it would otherwise be
+  // lost with the strip it sees); cells that land where a row already flies are obstacles.
   for (int r = 0; r < rows; ++r)
     for (int c = 0; c < cols; ++c) {
-      const Eigen::Vector2d st = o + hs[c] * dh + vs[r] * dv;
+      Eigen::Vector2d st = o + hs[c] * dh + vs[r] * dv;
+      const double z = std::clamp(st.y(), h_min, h_max);
+      const bool duplicate = r > 0 && std::abs(z - cell_st[(r - 1) * cols + c].y()) < 1e-6;
+      st.y() = z;
       cell_st[r * cols + c] = st;
-      free_cells[r][c] = st.y() >= h_min - 1e-9 && st.y() <= h_max + 1e-9;
-      any_free |= free_cells[r][c];
+      free_cells[r][c] = !duplicate;
     }
-  if (!any_free) {
-    // The wall lies outside the safe band: one row at the nearest safe height.
-    for (int c = 0; c < cols; ++c) {
-      cell_st[c].y() = std::clamp(cell_st[c].y(), h_min, h_max);
-      free_cells[0][c] = true;
-    }
-  }
   path.turns = rows;
   path.per_turn = cols;
   for (const Eigen::Vector2i& cell : CoverageGridPath(free_cells, Eigen::Vector2i(0, 0))) {

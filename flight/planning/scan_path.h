@@ -23,6 +23,9 @@ struct ScanPathOptions {
   double ground_margin = 0.8;     // h_min = ground top + ground_margin
   double roof_margin = 0.8;       // h_max = roof bottom − roof_margin
   int min_waypoints_per_turn = 8;
+  // Columns: a level turn at h_min and one at h_max (two turns more). The paper's pure spiral sees
+  // the far side of its first turn only from above h_min, the near side of its last from below h_max.
+  bool level_ends = true;
   void Check() const;
 };
 
@@ -50,6 +53,8 @@ double ShootingDistance(const Camera& camera, const ScanPathOptions& options);
 // Spiral x = r_s cos θ_i, y = r_s sin θ_i, z = (h_max − h_min)/(2πn)·θ_i + h_min around the
 // column axis with r_s = r + D, n = ⌈(h_max − h_min)/FOV_h⌉ (with overlap), θ_i = 2πi/m +
 // start_angle, i = 0..m·n, m from the circumference over FOV_w; the camera faces the axis.
+// With options.level_ends, i = 0..m·(n + 2) and z = clamp(h_min + (h_max − h_min)/n·(θ/2π − 1)).
+// `turns` stays n (the climbing turns).
 ScanPath ColumnSpiral(const SiteInstance& column, const Camera& camera, double h_min, double h_max,
                       const ScanPathOptions& options, double start_angle = 0.0);
 
@@ -62,7 +67,8 @@ std::vector<Eigen::Vector2i> CoverageGridPath(const std::vector<std::vector<bool
 
 // Walls: the wall points are projected onto the plane at distance D along `wall.normal`
 // (pointing to the free side), cv::minAreaRect bounds the projection, cells of one footprint
-// (with overlap) tile the rectangle, cells outside [h_min, h_max] are obstacles, and the
+// (with overlap) tile the rectangle, cells outside [h_min, h_max] move to the band's edge (obstacles
+// where a row already flies), and the
 // coverage path over the cells becomes the waypoints (camera facing −normal). `points` may be
 // empty: the instance's rectangle (centre, size, yaw) is used instead.
 ScanPath WallCoverage(const SiteInstance& wall, const std::vector<Eigen::Vector3d>& points,

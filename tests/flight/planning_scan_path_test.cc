@@ -50,7 +50,12 @@ TEST(ScanPath, SpiralCoversTheColumnBand) {
   const ScanPath path = ColumnSpiral(column, TestCamera(), h_min, h_max, options);
   const Footprint f = path.footprint;
   EXPECT_EQ(path.turns, static_cast<int>(std::ceil((h_max - h_min) / (f.height * (1 - options.overlap_turns)))));
-  ASSERT_EQ(static_cast<int>(path.waypoints.size()), path.turns * path.per_turn + 1);
+  ASSERT_EQ(static_cast<int>(path.waypoints.size()), (path.turns + 2) * path.per_turn + 1);
+  // Level ends: the first turn flies at h_min, the last at h_max.
+  for (int i = 0; i <= path.per_turn; ++i) {
+    EXPECT_NEAR(path.waypoints[i].position.z(), h_min, 1e-9);
+    EXPECT_NEAR(path.waypoints[path.waypoints.size() - 1 - i].position.z(), h_max, 1e-9);
+  }
   EXPECT_NEAR(path.waypoints.front().position.z(), h_min, 1e-9);
   EXPECT_NEAR(path.waypoints.back().position.z(), h_max, 1e-9);
   for (const ScanWaypoint& w : path.waypoints) {

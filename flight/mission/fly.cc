@@ -1,0 +1,576 @@
+#include "flight/mission/fly.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <map>
+#include <random>
+
+#include <spdlog/spdlog.h>
+
+#include "capture/lidar.h"
+#include "capture/rig.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/log.h"
+#include "datasets/capture_log.h"
+#include "datasets/site.h"
+#include "datasets/tum.h"
+#include "flight/control/flight_sim.h"
+#include "flight/mission/plan_stage.h"
+
+namespace mavis {
+namespace {
+
+namespace fs = std::filesystem;
+
+double WrapAngle(double a) { return std::remainder(a, 2 * M_PI); }
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+// One instance of plan.json with its scan path (camera poses of paths/<id>.tum).
+struct PlannedScan {
+  SiteInstance instance;
+  double distance = 0.0;
+  ScanPath path;
+  Eigen::Vector3d transit_start = Eigen::Vector3d::Zero();
+  bool has_transit_start = false;
+};
+
+struct PlanFile {
+  double h_min = 0.0, h_max = 0.0;
+  double fx = 0.0;
+  int width = 0, height = 0;
+  std::vector<PlannedScan> scans;
+};
+
+PlanFile ReadPlanFile(const fs::path& plan_dir, const Site& site) {
+  const fs::path file = plan_dir / "plan.json";
+  MAVIS_CHECK_INPUT(fs::is_regular_file(file), "{}: missing plan.json (run `mavis plan`)", plan_dir.string());
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(ReadTextFile(file));
+  } catch (const nlohmann::json::exception& e) {
+    ThrowInput("{}: not valid JSON ({})", file.string(), e.what());
+  }
+  PlanFile plan;
+  try {
+    plan.h_min = j.at("safe_band").at(0).get<double>();
+    plan.h_max = j.at("safe_band").at(1).get<double>();
+    plan.fx = j.at("camera").at("fx").get<double>();
+    plan.width = j.at("camera").at("width").get<int>();
+    plan.height = j.at("camera").at("height").get<int>();
+    for (const nlohmann::json& o : j.at("order")) {
+      PlannedScan s;
+      const int id = o.at("id").get<int>();
+      const std::string where = fmt::format("{}: order id {}", file.string(), id);
+      if (o.contains("instance")) {
+        s.instance = InstanceFromJson(o["instance"], where);
+      } else {
+        const auto it = std::find_if(site.instances.begin(), site.instances.end(),
+                                     [id](const SiteInstance& i) { return i.id == id; });
+        MAVIS_CHECK_INPUT(it != site.instances.end(), "{}: no such instance in site.json", where);
+        s.instance = *it;
+      }
+      s.distance = o.at("D").get<double>();
+      const auto& transit = o.at("transit");
+      if (!transit.empty()) {
+        s.transit_start = Eigen::Vector3d(transit[0].at(0).get<double>(), transit[0].at(1).get<double>(),
+                                          transit[0].at(2).get<double>());
+        s.has_transit_start = true;
+      }
+      const fs::path path_file = ResolveInside(plan_dir, o.at("path").get<std::string>(), where + ": path");
+      s.path.instance = s.instance.id;
+      s.path.distance = s.distance;
+      for (const TimedPose& p : ReadTum(path_file)) {
+        const Eigen::Vector3d z = p.pose.rotation * Eigen::Vector3d::UnitZ();
+        s.path.waypoints.push_back({p.pose.translation, std::atan2(z.y(), z.x())});
+      }
+      MAVIS_CHECK_INPUT(!s.path.waypoints.empty(), "{}: empty scan path", path_file.string());
+      plan.scans.push_back(std::move(s));
+    }
+  } catch (const nlohmann::json::exception& e) {
+    ThrowInput("{}: {}", file.string(), e.what());
+  }
+  return plan;
+}
+
+// The yaw that points the camera at the instance from `p`: columns, the axis; walls, −normal.
+double FacingYaw(const SiteInstance& instance, const Eigen::Vector3d& p) {
+  if (instance.label == Label::kWall) return std::atan2(-instance.normal.y(), -instance.normal.x());
+  const Eigen::Vector2d d = instance.centre.head<2>() - p.head<2>();
+  return d.norm() > 1e-6 ? std::atan2(d.y(), d.x()) : 0.0;
+}
+
+// The closed loop: tracker and quadrotor stepped at the model's rate across all segments, the
+// reference and the flown body recorded at record_rate.
+class MissionSim {
+ public:
+  MissionSim(const FlyOptions& o, const Eigen::Vector3d& start, double yaw)
+      : options_(o), quad_(o.quadrotor), tracker_(o.tracker), yaw_ref_(yaw), end_(start) {
+    quad_.Reset(start, yaw);
+    record_every_ = std::max(1, static_cast<int>(std::lround(o.quadrotor.rate / o.record_rate)));
+  }
+
+  double time() const { return step_ / options_.quadrotor.rate; }
+  const Eigen::Vector3d& end() const { return end_; }  // where the reference rests
+  const std::vector<double>& times() const { return times_; }
+  const std::vector<Rigid3d>& flown() const { return flown_; }
+  const std::vector<Rigid3d>& reference() const { return reference_; }
+  double max_speed() const { return max_speed_; }
+
+  // Flies `spline`, then hovers at its end until the yaw has turned to `desired_yaw` there
+  // (at most `max_settle` seconds, at least `min_settle`).
+  void Fly(const UniformBspline& spline, const std::function<double(const Eigen::Vector3d&)>& desired_yaw,
+           double min_settle = 0.3, double max_settle = 6.0) {
+    const double rate = options_.quadrotor.rate, duration = spline.Duration();
+    const double lead = options_.quadrotor.attitude_time_constant;
+    for (int k = 0;; ++k) {
+      const double t = k / rate;
+      ReferenceState ref;
+      spline.Evaluate(std::min(t, duration), &ref.position, &ref.velocity, &ref.acceleration);
+      const double want = desired_yaw(ref.position);
+      const double turn = WrapAngle(want - yaw_ref_);
+      const double max_turn = options_.max_yaw_rate / rate;
+      yaw_ref_ = WrapAngle(yaw_ref_ + std::clamp(turn, -max_turn, max_turn));
+      ref.yaw = yaw_ref_;
+      if (t > duration + min_settle && (std::abs(turn) < 1e-3 || t > duration + max_settle)) break;
+      Eigen::Vector3d ff;
+      Eigen::Vector3d p_ahead;
+      spline.Evaluate(std::min(t + lead, duration), &p_ahead, nullptr, &ff);
+      if (step_ % record_every_ == 0) {
+        times_.push_back(time());
+        reference_.push_back(Rigid3d(ReferenceAttitude(ref, options_.quadrotor.gravity), ref.position));
+        flown_.push_back(Rigid3d(quad_.state().Attitude(), quad_.state().position));
+      }
+      quad_.Step(tracker_.Command(quad_.state(), ref, ff));
+      ++step_;
+      max_speed_ = std::max(max_speed_, quad_.state().velocity.norm());
+      end_ = ref.position;
+    }
+  }
+
+ private:
+  const FlyOptions& options_;
+  Quadrotor quad_;
+  Tracker tracker_;
+  double yaw_ref_;
+  Eigen::Vector3d end_;
+  long step_ = 0;
+  int record_every_ = 1;
+  std::vector<double> times_;
+  std::vector<Rigid3d> flown_, reference_;
+  double max_speed_ = 0.0;
+};
+
+struct PlannerLog {
+  std::vector<double> ms;
+  int failures = 0, rebounds = 0;
+  double max_velocity_ratio = 0.0, max_acceleration_ratio = 0.0;
+  void Add(bool ok, const TrajectoryStats& s, const TrajectoryOptions& o) {
+    ms.push_back(s.t_generate_ms + s.t_optimize_ms + s.t_astar_ms);
+    if (!ok) {
+      ++failures;
+      return;
+    }
+    rebounds += s.rebounds;
+    max_velocity_ratio = std::max(max_velocity_ratio, s.max_derivatives.x() / o.max_velocity);
+    max_acceleration_ratio = std::max(max_acceleration_ratio, s.max_derivatives.y() / o.max_acceleration);
+  }
+  nlohmann::json ToJson() const {
+    return {{"plans", ms.size()},
+            {"failures", failures},
+            {"median_ms", Median(ms)},
+            {"max_ms", ms.empty() ? 0.0 : *std::max_element(ms.begin(), ms.end())},
+            {"rebounds", rebounds},
+            {"max_velocity_ratio", max_velocity_ratio},
+            {"max_acceleration_ratio", max_acceleration_ratio}};
+  }
+};
+
+// Surface samples of a column's sides or a wall's front face (site mesh faces of `instance`).
+struct SurfaceSamples {
+  std::vector<Eigen::Vector3d> points, normals;
+};
+
+SurfaceSamples SampleInstanceSurface(const SiteMesh& mesh, const SiteInstance& instance, double density,
+                                     std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  SurfaceSamples out;
+  for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
+    if (mesh.face_instance[f] != instance.id) continue;
+    const Eigen::Vector3d a = mesh.vertices[mesh.faces[f][0]].cast<double>();
+    const Eigen::Vector3d b = mesh.vertices[mesh.faces[f][1]].cast<double>();
+    const Eigen::Vector3d c = mesh.vertices[mesh.faces[f][2]].cast<double>();
+    const Eigen::Vector3d cross = (b - a).cross(c - a);
+    const double area = 0.5 * cross.norm();
+    if (area < 1e-9) continue;
+    const Eigen::Vector3d n = cross.normalized();
+    if (instance.label == Label::kWall ? n.dot(instance.normal.normalized()) < 0.7 : std::abs(n.z()) > 0.5) continue;
+    // Stochastic rounding keeps the expected count exact for small faces.
+    const double expected = area * density;
+    int count = static_cast<int>(expected);
+    if (uniform(rng) < expected - count) ++count;
+    for (int k = 0; k < count; ++k) {
+      double u = uniform(rng), v = uniform(rng);
+      if (u + v > 1) u = 1 - u, v = 1 - v;
+      out.points.push_back(a + u * (b - a) + v * (c - a));
+      out.normals.push_back(n);
+    }
+  }
+  return out;
+}
+
+// Share of the samples seen by at least one of the frames (cam poses) within `max_depth`.
+double Coverage(const SurfaceSamples& s, const Camera& camera, const std::vector<Rigid3d>& world_from_cams,
+                double max_depth, const SiteRaycaster& raycaster) {
+  if (s.points.empty()) return 0.0;
+  std::vector<std::uint8_t> seen(s.points.size(), 0);
+  std::vector<Eigen::Vector3f> origins, directions;
+  std::vector<float> distance, range;
+  std::vector<std::uint32_t> face, candidates;
+  for (const Rigid3d& world_from_cam : world_from_cams) {
+    const Rigid3d cam_from_world = world_from_cam.Inverse();
+    const Eigen::Vector3d centre = world_from_cam.translation;
+    origins.clear(), directions.clear(), range.clear(), candidates.clear();
+    for (std::size_t i = 0; i < s.points.size(); ++i) {
+      if (seen[i]) continue;
+      const Eigen::Vector3d x = cam_from_world.rotation * s.points[i] + cam_from_world.translation;
+      if (x.z() < 0.05 || x.z() > max_depth) continue;
+      if (s.normals[i].dot(centre - s.points[i]) <= 0) continue;
+      const Eigen::Vector2d px = camera.ImgFromCam(x);
+      if (!(px.x() >= 0 && px.y() >= 0 && px.x() <= camera.width - 1 && px.y() <= camera.height - 1)) continue;
+      const Eigen::Vector3d d = s.points[i] - centre;
+      origins.push_back(centre.cast<float>());
+      directions.push_back(d.normalized().cast<float>());
+      range.push_back(static_cast<float>(d.norm()));
+      candidates.push_back(static_cast<std::uint32_t>(i));
+    }
+    if (candidates.empty()) continue;
+    distance.resize(candidates.size());
+    face.resize(candidates.size());
+    raycaster.Intersect(candidates.size(), origins.data(), directions.data(), 0.0f,
+                        std::numeric_limits<float>::infinity(), distance.data(), face.data());
+    for (std::size_t k = 0; k < candidates.size(); ++k)
+      if (distance[k] >= range[k] - 0.02f) seen[candidates[k]] = 1;
+  }
+  return static_cast<double>(std::count(seen.begin(), seen.end(), 1)) / s.points.size();
+}
+
+// The site instance whose surface a planned instance stands for: same id and class, else the
+// nearest of the same class (plans from the segment stage carry their own ids).
+const SiteInstance* MatchSiteInstance(const Site& site, const SiteInstance& planned) {
+  const SiteInstance* best = nullptr;
+  double best_d = std::numeric_limits<double>::infinity();
+  for (const SiteInstance& i : site.instances) {
+    if (i.label != planned.label) continue;
+    if (i.id == planned.id) return &i;
+    const double d = (i.centre - planned.centre).norm();
+    if (d < best_d) best_d = d, best = &i;
+  }
+  return best_d < 1.0 ? best : nullptr;
+}
+
+nlohmann::json ErrorJson(const TrajectoryError& e) {
+  return {{"ape_rmse", e.ape_rmse}, {"ape_max", e.ape_max}, {"rpe_rmse", e.rpe_rmse}, {"rpe_max", e.rpe_max}};
+}
+
+}  // namespace
+
+void FlyOptions::Check() const {
+  MAVIS_CHECK_INPUT(camera_scale > 0 && camera_scale <= 4, "fly: camera_scale must be in (0, 4], got {}", camera_scale);
+  MAVIS_CHECK_INPUT(max_instances >= 0, "fly: max_instances must be >= 0, got {}", max_instances);
+  for (const std::string& c : classes)
+    MAVIS_CHECK_INPUT(c == "column" || c == "wall", "fly: classes must be 'column' or 'wall', got '{}'", c);
+  MAVIS_CHECK_INPUT(transit_speed > 0 && scan_speed > 0, "fly: transit_speed and scan_speed must be positive ({}, {})",
+                    transit_speed, scan_speed);
+  MAVIS_CHECK_INPUT(max_yaw_rate > 0, "fly: max_yaw_rate must be positive, got {}", max_yaw_rate);
+  MAVIS_CHECK_INPUT(inflation >= 0, "fly: inflation must be >= 0, got {}", inflation);
+  MAVIS_CHECK_INPUT(max_exploration_attempts >= 0, "fly: max_exploration_attempts must be >= 0, got {}",
+                    max_exploration_attempts);
+  MAVIS_CHECK_INPUT(lidar_ray_stride >= 1, "fly: lidar_ray_stride must be >= 1, got {}", lidar_ray_stride);
+  MAVIS_CHECK_INPUT(record_rate > 0 && record_rate <= quadrotor.rate,
+                    "fly: record_rate must be in (0, quadrotor rate {}], got {}", quadrotor.rate, record_rate);
+  MAVIS_CHECK_INPUT(body_radius > 0, "fly: body_radius must be positive, got {}", body_radius);
+  MAVIS_CHECK_INPUT(coverage_density > 0 && gsd_tolerance >= 0 && max_blur_px > 0,
+                    "fly: coverage_density and max_blur_px must be positive and gsd_tolerance >= 0");
+  exploration.Check();
+  trajectory.Check();
+  quadrotor.Check();
+  tracker.Check();
+}
+
+nlohmann::json RunFly(const FlyOptions& options, const fs::path& site_dir, const fs::path& plan_dir,
+                      const fs::path& out_dir) {
+  options.Check();
+  const auto wall_start = std::chrono::steady_clock::now();
+  const Site site = ReadSite(site_dir);
+  const PlanFile plan = ReadPlanFile(plan_dir, site);
+
+  // The instances to fly, in the plan's order.
+  std::vector<const PlannedScan*> scans;
+  for (const PlannedScan& s : plan.scans) {
+    if (!options.instances.empty() &&
+        std::find(options.instances.begin(), options.instances.end(), s.instance.id) == options.instances.end())
+      continue;
+    if (!options.classes.empty() && std::find(options.classes.begin(), options.classes.end(),
+                                              LabelName(s.instance.label)) == options.classes.end())
+      continue;
+    if (options.max_instances > 0 && static_cast<int>(scans.size()) >= options.max_instances) break;
+    scans.push_back(&s);
+  }
+  for (int id : options.instances)
+    MAVIS_CHECK_INPUT(std::any_of(scans.begin(), scans.end(), [id](const PlannedScan* s) { return s->instance.id == id; }) ||
+                          options.max_instances > 0,
+                      "fly: --instances: {} is not in {}", id, (plan_dir / "plan.json").string());
+  MAVIS_CHECK_INPUT(!scans.empty(), "fly: no instance of {} matches the selection", (plan_dir / "plan.json").string());
+
+  // Camera: the plan's, scaled (same field of view).
+  CaptureOptions capture = options.capture;
+  if (capture.width <= 0 || capture.height <= 0) {
+    capture.width = std::max(16, static_cast<int>(std::lround(plan.width * options.camera_scale)));
+    capture.height = std::max(16, static_cast<int>(std::lround(plan.height * options.camera_scale)));
+    capture.hfov_deg = 2.0 * std::atan(plan.width / (2.0 * plan.fx)) * 180.0 / M_PI;
+  }
+  capture.Check();
+
+  // World model from the prior map, as the plan stage builds it.
+  const LabelledCloud prior = LoadPriorMap(site_dir, options.map);
+  std::vector<Eigen::Vector3d> prior_points;
+  prior_points.reserve(prior.size());
+  for (const auto& p : prior.points) prior_points.push_back(p.cast<double>());
+  const VoxelMap world = BuildWorldModel(prior_points, 0.1, options.inflation);
+  VoxelMap task_map(world.resolution());
+
+  TrajectoryOptions transit_options = options.trajectory, scan_options = options.trajectory;
+  transit_options.max_velocity = options.transit_speed;
+  scan_options.max_velocity = options.scan_speed;
+  TrajectoryOptimizer transit_planner(transit_options), scan_planner(scan_options);
+  PlannerLog transit_log, scan_log;
+  AStar astar;
+
+  LidarOptions lidar_options;
+  lidar_options.seed = capture.seed;
+  const Lidar lidar(site, lidar_options);
+  const Rigid3d body_from_lidar = BodyFromLidar();
+  const Rigid3d body_from_cam = BodyFromForwardCamera();
+
+  const PlannedScan& first = *scans.front();
+  const Eigen::Vector3d start =
+      first.has_transit_start ? first.transit_start : first.path.waypoints.front().position;
+  MissionSim sim(options, start, FacingYaw(first.instance, start));
+  std::size_t lidar_frames_used = 0;
+
+  // LiDAR frames over the flown samples since `from` ray cast into the task map.
+  auto scan_lidar = [&](std::size_t from) {
+    if (sim.times().size() < from + 2) return;
+    std::vector<double> t(sim.times().begin() + from, sim.times().end());
+    std::vector<Rigid3d> poses;
+    for (std::size_t i = from; i < sim.flown().size(); ++i) poses.push_back(sim.flown()[i] * body_from_lidar);
+    const Trajectory world_from_lidar(std::move(t), std::move(poses));
+    const double period = 1.0 / lidar_options.frame_rate;
+    std::vector<Eigen::Vector3d> returns;
+    for (double t0 = world_from_lidar.start_time(); t0 + period <= world_from_lidar.end_time() + 1e-9; t0 += period) {
+      const LidarFrame frame = lidar.Scan(world_from_lidar, t0);
+      returns.clear();
+      for (std::size_t i = 0; i < frame.size(); i += options.lidar_ray_stride)
+        returns.push_back(world_from_lidar.Sample(frame.times[i]) * frame.points[i].cast<double>());
+      UpdateTaskMap(&task_map, world_from_lidar.Sample(t0 + period / 2).translation, returns, options.exploration);
+      ++lidar_frames_used;
+    }
+  };
+  // Plan&MoveToGoal at transit speed, facing `face` on the way; false when no plan was found.
+  auto go_to = [&](const Eigen::Vector3d& goal, const SiteInstance& face, bool map_it) {
+    if ((goal - sim.end()).norm() < 0.05) return true;
+    TrajectoryStart s;
+    s.position = sim.end();
+    UniformBspline spline;
+    TrajectoryStats stats;
+    const bool ok = transit_planner.PlanToGoal(world, s, goal, &spline, &stats);
+    transit_log.Add(ok, stats, transit_options);
+    if (!ok) return false;
+    const std::size_t from = sim.times().size();
+    sim.Fly(spline, [&face](const Eigen::Vector3d& p) { return FacingYaw(face, p); });
+    if (map_it) scan_lidar(from);
+    return true;
+  };
+
+  std::vector<CaptureWindow> windows;
+  std::vector<std::pair<double, double>> scan_spans;
+  nlohmann::json instances_json = nlohmann::json::array();
+  Progress progress("fly", scans.size());
+  for (const PlannedScan* planned : scans) {
+    const SiteInstance& inst = planned->instance;
+    nlohmann::json ij = {{"id", inst.id}, {"class", LabelName(inst.label)}, {"D", planned->distance}};
+    // Exploration (Alg. 2): fly the goals until the neighbourhood is known well enough.
+    const Eigen::AlignedBox3d region =
+        ExplorationRegion(inst, planned->distance, plan.h_min, plan.h_max, options.exploration);
+    double alpha = ExplorationRate(task_map, region);
+    const double alpha_before = alpha;
+    int attempts = 0;
+    while (options.explore && alpha < options.exploration.tau && attempts < options.max_exploration_attempts) {
+      std::vector<Eigen::Vector3d> goals =
+          ExplorationGoals(inst, planned->distance, plan.h_min, plan.h_max, attempts, options.exploration);
+      ++attempts;
+      // Nearest goal first.
+      while (!goals.empty() && alpha < options.exploration.tau) {
+        auto it = std::min_element(goals.begin(), goals.end(), [&](const auto& a, const auto& b) {
+          return (a - sim.end()).squaredNorm() < (b - sim.end()).squaredNorm();
+        });
+        const Eigen::Vector3d goal = *it;
+        goals.erase(it);
+        if (world.Blocked(goal)) continue;
+        go_to(goal, inst, true);
+        alpha = ExplorationRate(task_map, region);
+      }
+    }
+    ij["exploration"] = {{"alpha_before", alpha_before}, {"alpha", alpha}, {"attempts", attempts}};
+    // Check&Replan against the world model, then the transit to the entry and the scan.
+    ScanPath path = planned->path;
+    const std::size_t planned_waypoints = path.waypoints.size();
+    const bool replan_ok = CheckAndReplan(world, &path, &astar);
+    ij["check_and_replan"] = {{"ok", replan_ok}, {"waypoints_planned", planned_waypoints},
+                              {"waypoints", path.waypoints.size()}};
+    if (path.waypoints.empty() || !go_to(path.waypoints.front().position, inst, true)) {
+      ij["scanned"] = false;
+      spdlog::warn("fly: instance {}: no way to its scan path, skipped", inst.id);
+      instances_json.push_back(ij);
+      progress.Add();
+      continue;
+    }
+    const double scan_begin = sim.time();
+    std::vector<Eigen::Vector3d> waypoints;
+    for (std::size_t i = 1; i < path.waypoints.size(); ++i) waypoints.push_back(path.waypoints[i].position);
+    auto facing = [&inst](const Eigen::Vector3d& p) { return FacingYaw(inst, p); };
+    // One Plan&MoveToGoal per leg, stopping at each waypoint: the optimiser has no term that
+    // holds a curve on intermediate waypoints, so one spline through a whole sweep shrinks it
+    // (its smoothness cost pulls the rows together) and loses coverage.
+    UniformBspline spline;
+    TrajectoryStats stats;
+    int legs_failed = 0;
+    for (const Eigen::Vector3d& w : waypoints) {
+      TrajectoryStart s;
+      s.position = sim.end();
+      const bool leg_ok = scan_planner.PlanToGoal(world, s, w, &spline, &stats);
+      scan_log.Add(leg_ok, stats, scan_options);
+      if (leg_ok) sim.Fly(spline, facing, 0.1);
+      else ++legs_failed;
+    }
+    const double scan_end = sim.time();
+    windows.push_back({scan_begin, scan_end, inst.id});
+    scan_spans.emplace_back(scan_begin, scan_end);
+    ij["scanned"] = true;
+    ij["scan"] = {{"start", scan_begin}, {"end", scan_end}, {"legs", waypoints.size()}, {"legs_failed", legs_failed},
+                  {"length", path.Length()}};
+    instances_json.push_back(ij);
+    progress.Add();
+  }
+  progress.Finish();
+  MAVIS_CHECK_INPUT(!windows.empty(), "fly: no instance could be scanned");
+  const double flight_seconds = sim.time();
+
+  // Tracking error (evo's APE / RPE on the body at record_rate), whole flight and scans only.
+  std::vector<TimedPose> flown_body, reference_body, flown_scan, reference_scan;
+  double distance = 0.0;
+  for (std::size_t i = 0; i < sim.times().size(); ++i) {
+    flown_body.push_back({sim.times()[i], sim.flown()[i]});
+    reference_body.push_back({sim.times()[i], sim.reference()[i]});
+    if (i > 0) distance += (sim.flown()[i].translation - sim.flown()[i - 1].translation).norm();
+    for (const auto& [a, b] : scan_spans)
+      if (sim.times()[i] >= a && sim.times()[i] <= b) {
+        flown_scan.push_back(flown_body.back());
+        reference_scan.push_back(reference_body.back());
+      }
+  }
+  const TrajectoryError error_all = CompareTrajectories(reference_body, flown_body);
+  const TrajectoryError error_scan = CompareTrajectories(reference_scan, flown_scan);
+
+  // Contacts of the flown body with the true geometry (entering a contact counts once).
+  int collisions = 0;
+  double min_clearance = std::numeric_limits<double>::infinity();
+  bool in_contact = false;
+  const int stride = std::max(1, static_cast<int>(options.record_rate / 20.0));
+  for (std::size_t i = 0; i < sim.flown().size(); i += stride) {
+    const double c = lidar.raycaster().Clearance(sim.flown()[i].translation, 2.0);
+    min_clearance = std::min(min_clearance, c);
+    const bool contact = c < options.body_radius;
+    if (contact && !in_contact) ++collisions;
+    in_contact = contact;
+  }
+
+  // The capture log over the flown trajectory, frames in the scan windows.
+  std::vector<Rigid3d> cams;
+  for (const Rigid3d& b : sim.flown()) cams.push_back(b * body_from_cam);
+  const Trajectory world_from_cam(sim.times(), cams);
+  const CaptureSummary summary = RunCapture(site, world_from_cam, windows, capture, out_dir);
+  const CaptureLog log = ReadCaptureLog(out_dir);
+
+  // reference.tum: the reference camera at each frame's timestamp (evo_ape tum reference.tum poses_gt.tum).
+  const Trajectory reference_traj(sim.times(), sim.reference());
+  std::vector<TimedPose> reference_cam, flown_cam;
+  for (const CaptureFrame& f : log.frames) {
+    reference_cam.push_back({f.timestamp, reference_traj.Sample(f.timestamp) * body_from_cam});
+    flown_cam.push_back({f.timestamp, f.world_from_cam_gt.value_or(f.world_from_cam)});
+  }
+  WriteTum(out_dir / "reference.tum", reference_cam);
+  WriteTum(out_dir / "reference_body.tum", reference_body);
+  const TrajectoryError error_frames = CompareTrajectories(reference_cam, flown_cam);
+
+  // Coverage per instance from the kept frames at the target GSD.
+  int kept = 0;
+  std::vector<Rigid3d> kept_poses;
+  for (const CaptureFrame& f : log.frames)
+    if (!(f.blur_px > options.max_blur_px)) {
+      kept_poses.push_back(f.world_from_cam_gt.value_or(f.world_from_cam));
+      ++kept;
+    }
+  double min_coverage = 1.0;
+  for (std::size_t k = 0; k < scans.size(); ++k) {
+    const SiteInstance* truth = MatchSiteInstance(site, scans[k]->instance);
+    if (!truth) continue;
+    const SurfaceSamples samples = SampleInstanceSurface(site.mesh, *truth, options.coverage_density, 17 + truth->id);
+    const double cov = Coverage(samples, log.camera, kept_poses, scans[k]->distance * (1.0 + options.gsd_tolerance),
+                                lidar.raycaster());
+    instances_json[k]["coverage"] = cov;
+    instances_json[k]["coverage_samples"] = samples.points.size();
+    instances_json[k]["frames"] = std::count_if(log.frames.begin(), log.frames.end(),
+                                                [&](const CaptureFrame& f) { return f.instance == scans[k]->instance.id; });
+    min_coverage = std::min(min_coverage, cov);
+  }
+
+  nlohmann::json j;
+  j["version"] = 1;
+  j["site"] = site_dir.string();
+  j["plan"] = plan_dir.string();
+  j["collisions"] = collisions;
+  j["min_clearance"] = min_clearance;
+  j["body_radius"] = options.body_radius;
+  j["duration"] = flight_seconds;
+  j["distance"] = distance;
+  j["max_speed"] = sim.max_speed();
+  j["planner"] = {{"transit", transit_log.ToJson()}, {"scan", scan_log.ToJson()}};
+  j["tracker"] = {{"flight", ErrorJson(error_all)}, {"scans", ErrorJson(error_scan)}, {"frames", ErrorJson(error_frames)},
+                  {"record_rate", options.record_rate}};
+  j["exploration"] = {{"tau", options.exploration.tau}, {"lidar_frames", lidar_frames_used},
+                      {"task_map_voxels", task_map.size()}};
+  j["capture"] = summary.ToJson();
+  j["capture"]["kept_frames"] = kept;
+  j["coverage"] = {{"min", min_coverage}, {"gsd_tolerance", options.gsd_tolerance}, {"max_blur_px", options.max_blur_px},
+                   {"density", options.coverage_density}};
+  j["instances"] = instances_json;
+  j["wall_seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  WriteFileAtomic(out_dir / "flight.json", j.dump(2) + "\n");
+  spdlog::info("fly: {} instances, {:.0f} s flown, {} frames, {} collisions, APE RMSE {:.3f} m, min coverage {:.1f} % -> {}",
+               windows.size(), flight_seconds, summary.frames, collisions, error_all.ape_rmse, 100 * min_coverage,
+               out_dir.string());
+  return j;
+}
+
+}  // namespace mavis

@@ -1,0 +1,77 @@
+// The `fly` stage: the closed-loop mission over a plan. Per instance, exploration with the
+// simulated LiDAR until α ≥ τ, Check&Replan of the scan path, then the scan, all planned by the
+// trajectory optimiser and flown by the tracker on the quadrotor model; the flight becomes a
+// capture log (frames only during scans) with the reference, tracking, collision and coverage figures.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "capture/scripted_capture.h"
+#include "flight/control/quadrotor.h"
+#include "flight/control/tracker.h"
+#include "flight/planning/exploration.h"
+#include "flight/planning/trajectory_optimizer.h"
+
+namespace mavis {
+
+struct FlyOptions {
+  // Camera, frame rate, exposure, pose noise, IMU/LiDAR output of the log. width/height 0: the
+  // plan's camera scaled by `camera_scale` (same field of view; hfov_deg is then ignored).
+  CaptureOptions capture = DefaultCapture();
+  double camera_scale = 0.5;
+  std::vector<int> instances;        // fly only these instance ids (empty: every instance of the plan)
+  std::vector<std::string> classes;  // fly only these classes ("column", "wall"; empty: both)
+  int max_instances = 0;             // > 0: at most this many, in the plan's order
+  std::string map;                   // prior map PLY (empty: SITE/../survey/map.ply, else mesh samples)
+  double transit_speed = 2.0;        // m/s between instances and during exploration
+  double scan_speed = 0.5;           // m/s along scan paths
+  double max_yaw_rate = 1.0;         // rad/s of the reference yaw
+  double inflation = 0.3;            // world model inflation, metres
+  bool explore = true;               // fly exploration goals until α ≥ τ before each scan
+  int max_exploration_attempts = 3;
+  int lidar_ray_stride = 8;          // every n-th LiDAR return updates the task map
+  ExplorationOptions exploration;
+  TrajectoryOptions trajectory;      // max_velocity is replaced by transit_speed / scan_speed
+  QuadrotorParams quadrotor;
+  TrackerOptions tracker;
+  double record_rate = 100.0;        // Hz of the flown and reference body poses
+  double body_radius = 0.2;          // contact when the true geometry is closer to the body centre
+  // Coverage: surface samples per m² of each column's sides and wall's front face; a sample is
+  // seen by a kept frame (blur ≤ max_blur_px) when in view, unoccluded, facing the camera and at
+  // a depth ≤ D·(1 + gsd_tolerance), i.e. at the plan camera's target GSD (within the tolerance).
+  double coverage_density = 200.0;
+  double gsd_tolerance = 0.25;
+  double max_blur_px = 3.0;          // triage's default blur threshold
+  void Check() const;
+  static CaptureOptions DefaultCapture() {
+    CaptureOptions c;
+    c.width = 0;
+    c.height = 0;
+    c.fps = 2.0;
+    c.subframes = 4;
+    c.lidar = false;  // 20 k points every 0.1 s make gigabytes over a mission; --lidar writes them
+    return c;
+  }
+};
+
+// The options a batch config sets (the vehicle, tracker and optimiser keep their defaults).
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ExplorationOptions, tau, margin, column_goals, wall_goals, max_range,
+                                                height_fractions)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(FlyOptions, capture, camera_scale, instances, classes, max_instances,
+                                                transit_speed, scan_speed, max_yaw_rate, inflation, explore,
+                                                max_exploration_attempts, lidar_ray_stride, exploration, record_rate,
+                                                body_radius, coverage_density, gsd_tolerance, max_blur_px)
+
+// Flies the plan at `plan_dir` (plan.json, paths/<id>.tum) in the site at `site_dir` and writes
+// the capture log at `out_dir` (capture.json, frames/, poses.tum, poses_gt.tum, imu.csv,
+// lidar/ when enabled, rig.json, body_gt.tum) plus reference.tum (reference camera poses at
+// the frame timestamps), reference_body.tum (reference body at record_rate; body_gt.tum is the
+// flown body) and flight.json (returned). Throws InputError on bad input.
+nlohmann::json RunFly(const FlyOptions& options, const std::filesystem::path& site_dir,
+                      const std::filesystem::path& plan_dir, const std::filesystem::path& out_dir);
+
+}  // namespace mavis

@@ -1,0 +1,103 @@
+#include <filesystem>
+#include <map>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "capture/renderer.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "datasets/capture_log.h"
+#include "datasets/site_generator.h"
+#include "datasets/tum.h"
+#include "flight/mission/fly.h"
+#include "flight/mission/plan_stage.h"
+
+namespace mavis {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Plans the `small` site (mesh-sampled prior map) into `root`/plan; returns the site folder.
+fs::path PlanSmallSite(const fs::path& root) {
+  SiteOptions site_options;
+  site_options.texture_size = 64;
+  const Site site = GenerateSite(site_options);
+  const fs::path site_dir = root / "site";
+  WriteSite(site_dir, site);
+  const LabelledCloud cloud = LoadPriorMap(site_dir, "");
+  std::vector<Eigen::Vector3d> points;
+  std::map<int, std::vector<Eigen::Vector3d>> instance_points;
+  double z_min = 1e9, z_max = -1e9;
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    points.push_back(cloud.points[i].cast<double>());
+    z_min = std::min(z_min, points.back().z()), z_max = std::max(z_max, points.back().z());
+    if (cloud.has_instances() && cloud.instance[i] >= 0) instance_points[cloud.instance[i]].push_back(points.back());
+  }
+  PlanOptions options;
+  const Camera camera = Camera::Pinhole(1280, 960, 900, 900, 640, 480);
+  const VoxelMap world = BuildWorldModel(points, options.resolution, options.inflation);
+  const MissionPlan plan = PlanMission(site.instances, camera, instance_points, world, z_min, z_max, options);
+  WritePlan(plan, camera, options, root / "plan");
+  return site_dir;
+}
+
+// One column of the small site, closed loop, few 160 × 120 frames.
+TEST(Fly, ScansAColumnWithoutCollisions) {
+  const fs::path root = fs::temp_directory_path() / "mavis_fly_test";
+  fs::remove_all(root);
+  const fs::path site_dir = PlanSmallSite(root);
+  FlyOptions options;
+  options.instances = {101};
+  options.camera_scale = 0.125;
+  options.capture.fps = 0.5;
+  options.capture.subframes = 1;
+  options.capture.msaa = 1;
+  options.capture.pose_noise_m = 0.01;
+  nlohmann::json j;
+  try {
+    j = RunFly(options, site_dir, root / "plan", root / "log");
+  } catch (const RenderContextError& e) {
+    fs::remove_all(root);
+    GTEST_SKIP() << "no EGL/OpenGL context: " << e.what();
+  }
+  EXPECT_EQ(j["collisions"], 0);
+  EXPECT_GT(j["min_clearance"].get<double>(), options.body_radius);
+  ASSERT_EQ(j["instances"].size(), 1u);
+  EXPECT_EQ(j["instances"][0]["id"], 101);
+  EXPECT_TRUE(j["instances"][0]["scanned"].get<bool>());
+  EXPECT_GE(j["instances"][0]["exploration"]["alpha"].get<double>(), options.exploration.tau);
+  EXPECT_LT(j["tracker"]["flight"]["ape_rmse"].get<double>(), 0.05);
+  EXPECT_EQ(j["planner"]["transit"]["failures"], 0);
+  // The log reads back, every frame belongs to the scan, reference.tum pairs with poses_gt.tum.
+  const CaptureLog log = ReadCaptureLog(root / "log");
+  ASSERT_GE(log.frames.size(), 3u);
+  EXPECT_EQ(log.camera.width, 160);
+  for (const CaptureFrame& f : log.frames) {
+    EXPECT_EQ(f.instance, 101);
+    EXPECT_GE(f.timestamp, j["instances"][0]["scan"]["start"].get<double>());
+    EXPECT_LE(f.timestamp, j["instances"][0]["scan"]["end"].get<double>());
+  }
+  const std::vector<TimedPose> reference = ReadTum(root / "log" / "reference.tum");
+  const std::vector<TimedPose> flown = ReadTum(root / "log" / "poses_gt.tum");
+  ASSERT_EQ(reference.size(), flown.size());
+  for (std::size_t i = 0; i < reference.size(); ++i) {
+    EXPECT_DOUBLE_EQ(reference[i].timestamp, flown[i].timestamp);
+    EXPECT_LT((reference[i].pose.translation - flown[i].pose.translation).norm(), 0.1);
+  }
+  EXPECT_TRUE(fs::exists(root / "log" / "flight.json"));
+  EXPECT_FALSE(log.imu.empty());
+  fs::remove_all(root);
+}
+
+TEST(Fly, RejectsBadSelections) {
+  FlyOptions options;
+  options.classes = {"roof"};
+  EXPECT_THROW(options.Check(), InputError);
+  options.classes.clear();
+  options.camera_scale = 0;
+  EXPECT_THROW(options.Check(), InputError);
+}
+
+}  // namespace
+}  // namespace mavis
