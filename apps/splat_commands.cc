@@ -81,7 +81,9 @@ void Setup(CLI::App& app) {
         const std::string flag = std::string("--") + key;
         std::string dashed = flag;
         for (char& c : dashed) c = c == '_' ? '-' : c;
-        if (train->count(dashed) > 0 || (std::string(key) == "write_renders" && train->count("--no-renders") > 0)) merged[key] = flags[key];
+        // write_renders is the flag --no-renders (asking CLI11 for --write-renders throws).
+        const bool given = std::string(key) == "write_renders" ? train->count("--no-renders") > 0 : train->count(dashed) > 0;
+        if (given) merged[key] = flags[key];
       }
       ta->options = merged.get<SplatOptions>();
     }

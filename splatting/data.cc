@@ -31,6 +31,10 @@ struct Source {
   std::filesystem::path image;
   Camera camera;  // as recorded, maybe distorted
   Rigid3d cam_from_world;
+  // Capture log with --instance: the simulator's ground-truth instance image (gt/, ids stored
+  // as id + 1) gives the mask when masks/ has none.
+  std::filesystem::path gt_instance;
+  int gt_id = 0;
 };
 
 // The pinhole camera the rasteriser sees: same focal length and principal point, scaled.
@@ -125,11 +129,14 @@ TrainingView MakeView(const Source& s, const std::filesystem::path& data_dir, co
     DecodeImage(s, target, out);
     WriteCached(cache, target, *out);
   };
-  const std::filesystem::path mask = data_dir / "masks" / (s.image.stem().string() + ".png");
+  std::filesystem::path mask = data_dir / "masks" / (s.image.stem().string() + ".png");
+  const bool from_gt = !std::filesystem::exists(mask) && !s.gt_instance.empty() && std::filesystem::exists(s.gt_instance);
+  if (from_gt) mask = s.gt_instance;
   if (std::filesystem::exists(mask)) {
     const Camera camera = s.camera;
-    v.load_mask = [mask, target, camera](std::vector<unsigned char>* out) {
-      cv::Mat m = ReadImage(mask, 0 /* grayscale */);
+    const int gt_id = from_gt ? s.gt_id : -1;
+    v.load_mask = [mask, target, camera, gt_id](std::vector<unsigned char>* out) {
+      cv::Mat m = gt_id >= 0 ? cv::Mat(ReadImage(mask) == gt_id) : ReadImage(mask, 0 /* grayscale */);
       MAVIS_CHECK_INPUT(m.cols == camera.width && m.rows == camera.height, "{}: mask is {}x{}, image is {}x{}",
                         mask.string(), m.cols, m.rows, camera.width, camera.height);
       if (m.cols != target.width || m.rows != target.height) cv::resize(m, m, cv::Size(target.width, target.height), 0, 0, cv::INTER_NEAREST);
@@ -221,7 +228,7 @@ TrainingData LoadTrainingData(const SplatDataOptions& o) {
       for (const auto& [id, held_out] : frames) {
         if (held_out) data.test.push_back(int(sources.size()));
         const CaptureFrame& f = *by_id[id];
-        sources.push_back({SanitisedName(f.image), FrameImagePath(log_dir, f), camera, poses[id]});
+        sources.push_back({SanitisedName(f.image), FrameImagePath(log_dir, f), camera, poses[id], {}, 0});
       }
       if (o.points.empty() && doc.contains("points")) {
         ReadInitPoints(ResolveInside(dir.parent_path().parent_path(), doc["points"].get<std::string>(), dir.string()), -1, &data);
@@ -235,14 +242,16 @@ TrainingData LoadTrainingData(const SplatDataOptions& o) {
     log.camera.Check(dir.string() + "/capture.json camera");
     for (const CaptureFrame& f : log.frames) {
       if (o.instance >= 0 && f.instance != o.instance) continue;
-      sources.push_back({SanitisedName(f.image), FrameImagePath(dir, f), log.camera, f.world_from_cam.Inverse()});
+      Source src{SanitisedName(f.image), FrameImagePath(dir, f), log.camera, f.world_from_cam.Inverse(), {}, 0};
+      if (o.instance >= 0) src.gt_instance = dir / "gt" / fmt::format("{:06d}_instance.png", f.id), src.gt_id = o.instance + 1;
+      sources.push_back(src);
     }
   } else if (std::filesystem::is_regular_file(dir) || std::filesystem::exists(dir / "transforms.json")) {
     const std::filesystem::path file = std::filesystem::is_regular_file(dir) ? dir : dir / "transforms.json";
     dir = file.parent_path();
     const NerfstudioDataset ns = ReadNerfstudio(file);
     for (const NerfstudioFrame& f : ns.frames) {
-      sources.push_back({SanitisedName(f.file_path), ResolveInside(dir, f.file_path, file.string()), f.camera, f.world_from_cam.Inverse()});
+      sources.push_back({SanitisedName(f.file_path), ResolveInside(dir, f.file_path, file.string()), f.camera, f.world_from_cam.Inverse(), {}, 0});
     }
     if (o.points.empty() && ns.json.contains("ply_file_path")) {
       ReadInitPoints(ResolveInside(dir, ns.json["ply_file_path"].get<std::string>(), file.string()), -1, &data);
@@ -253,7 +262,7 @@ TrainingData LoadTrainingData(const SplatDataOptions& o) {
     for (const ColmapImage& im : model.images) {
       const ColmapCamera* cam = model.FindCamera(im.camera_id);
       MAVIS_CHECK_INPUT(cam != nullptr, "{}: image '{}' has unknown camera {}", dir.string(), im.name, im.camera_id);
-      sources.push_back({SanitisedName(im.name), ResolveInside(images, im.name, dir.string()), cam->camera, im.cam_from_world});
+      sources.push_back({SanitisedName(im.name), ResolveInside(images, im.name, dir.string()), cam->camera, im.cam_from_world, {}, 0});
     }
     if (o.points.empty()) {
       for (const ColmapPoint3D& p : model.points) {

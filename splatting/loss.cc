@@ -31,11 +31,20 @@ void Blur(const T* in, T* out, T* tmp, int width, int height, int planes) {
     for (std::size_t row = begin; row < end; ++row) {
       const T* src = in + row * width;
       T* dst = tmp + row * width;
-      for (int x = 0; x < width; ++x) {
+      // Borders tap by tap with the zero padding; the interior tap-outer so the x loop vectorises.
+      const auto border = [&](int x) {
         T s = 0;
         const int lo = std::max(-kRadius, -x), hi = std::min(kRadius, width - 1 - x);
         for (int k = lo; k <= hi; ++k) s += win.w[k + kRadius] * src[x + k];
         dst[x] = s;
+      };
+      const int inner_lo = std::min(kRadius, width), inner_hi = std::max(inner_lo, width - kRadius);
+      for (int x = 0; x < inner_lo; ++x) border(x);
+      for (int x = inner_hi; x < width; ++x) border(x);
+      std::fill(dst + inner_lo, dst + inner_hi, T(0));
+      for (int k = -kRadius; k <= kRadius; ++k) {
+        const T wk = win.w[k + kRadius];
+        for (int x = inner_lo; x < inner_hi; ++x) dst[x] += wk * src[x + k];
       }
     }
   }, 16);
@@ -75,19 +84,26 @@ T Ssim(const T* x, const T* y, int width, int height, int planes, SsimWorkspace<
   double total = 0;
   std::size_t counted = 0;
   const std::size_t hw = static_cast<std::size_t>(width) * height;
-  for (std::size_t i = 0; i < n; ++i) {
-    const T mx = ws->mu_x[i], my = ws->mu_y[i];
-    const T sx = ws->e_xx[i] - mx * mx, sy = ws->e_yy[i] - my * my, sxy = ws->e_xy[i] - mx * my;
-    const T n1 = T(2) * mx * my + c1, n2 = T(2) * sxy + c2;
-    const T d1 = mx * mx + my * my + c1, d2 = sx + sy + c2;
-    const T s = n1 * n2 / (d1 * d2);
-    if (!mask || mask[i % hw]) total += s, ++counted;
-    if (dssim_dx) {
-      // Partials with respect to mu_x, E[x²] and E[xy] (sx, sxy depend on mu_x too).
-      ws->da[i] = (T(2) * my * n2 - T(2) * my * n1) / (d1 * d2) - s * (T(2) * mx / d1 - T(2) * mx / d2);
-      ws->db[i] = -s / d2;
-      ws->dc[i] = T(2) * n1 / (d1 * d2);
+  // The SSIM map goes to `product` (free by now) in parallel; the sum stays serial, in order.
+  T* map = ws->product.data();
+  ParallelFor(n, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const T mx = ws->mu_x[i], my = ws->mu_y[i];
+      const T sx = ws->e_xx[i] - mx * mx, sy = ws->e_yy[i] - my * my, sxy = ws->e_xy[i] - mx * my;
+      const T n1 = T(2) * mx * my + c1, n2 = T(2) * sxy + c2;
+      const T d1 = mx * mx + my * my + c1, d2 = sx + sy + c2;
+      const T s = n1 * n2 / (d1 * d2);
+      map[i] = s;
+      if (dssim_dx) {
+        // Partials with respect to mu_x, E[x²] and E[xy] (sx, sxy depend on mu_x too).
+        ws->da[i] = (T(2) * my * n2 - T(2) * my * n1) / (d1 * d2) - s * (T(2) * mx / d1 - T(2) * mx / d2);
+        ws->db[i] = -s / d2;
+        ws->dc[i] = T(2) * n1 / (d1 * d2);
+      }
     }
+  }, 1 << 14);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!mask || mask[i % hw]) total += map[i], ++counted;
   }
   if (dssim_dx) {
     const T inv = T(1) / T(n);

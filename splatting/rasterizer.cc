@@ -18,7 +18,8 @@ namespace {
 // error ~2e-7); branch-free so the pixel loops vectorise. Doubles use std::exp (reference path).
 inline float ExpNonPositive(float x) {
   const float t = std::max(x, -87.0f) * 1.4426950408889634f;
-  const float r = std::nearbyint(t);
+  // Round to nearest by the 1.5 * 2^23 trick (|t| < 2^22): std::nearbyint does not vectorise.
+  const float r = (t + 12582912.0f) - 12582912.0f;
   const float f = (t - r) * 0.6931471805599453f;
   float p = 1.0f / 720.0f;
   p = p * f + 1.0f / 120.0f;
@@ -105,15 +106,19 @@ void Preprocess(const GaussiansT<T>& m, const CameraT<T>& cam, int degree, int w
           if (!(T(255) * opacity > T(1))) continue;
           const T sigmas = std::min(T(3), std::sqrt(T(2) * std::log(T(255) * opacity)));
           const T rad = std::ceil(sigmas * std::sqrt(lambda));
+          // The ellipse at `sigmas` lies inside the box of half-sides sigmas * sqrt(cov_xx), sigmas
+          // * sqrt(cov_yy): tighter than the circle of radius `rad` for elongated Gaussians.
+          const T ex = std::min(rad, std::ceil(sigmas * std::sqrt(a))), ey = std::min(rad, std::ceil(sigmas * std::sqrt(c)));
           if (!std::isfinite(u) || !std::isfinite(v) || !std::isfinite(rad)) continue;
           const auto tile_lo = [](T x, int tiles) {
             return std::clamp(static_cast<int>(std::floor(x / T(kTileSize))), 0, tiles);
           };
-          const int x0 = tile_lo(u - rad, s->tiles_x), x1 = tile_lo(u + rad + T(kTileSize - 1), s->tiles_x);
-          const int y0 = tile_lo(v - rad, s->tiles_y), y1 = tile_lo(v + rad + T(kTileSize - 1), s->tiles_y);
+          const int x0 = tile_lo(u - ex, s->tiles_x), x1 = tile_lo(u + ex + T(kTileSize - 1), s->tiles_x);
+          const int y0 = tile_lo(v - ey, s->tiles_y), y1 = tile_lo(v + ey + T(kTileSize - 1), s->tiles_y);
           if (x0 >= x1 || y0 >= y1) continue;
           (void)width, (void)height;
           s->radius[i] = static_cast<int>(rad);
+          s->extent[2 * i] = ex, s->extent[2 * i + 1] = ey;
           s->rect[4 * i] = x0, s->rect[4 * i + 1] = x1, s->rect[4 * i + 2] = y0, s->rect[4 * i + 3] = y1;
           s->mean2d[2 * i] = u, s->mean2d[2 * i + 1] = v;
           s->conic[3 * i] = c / det, s->conic[3 * i + 1] = -b / det, s->conic[3 * i + 2] = a / det;
@@ -180,51 +185,69 @@ void TilePixels(const RasterState<T>& s, int tile, T* px, T* py, T* inside) {
   }
 }
 
-// Rows [*lo, *hi) of the tile (top row y0) that Gaussian g's box touches: a Gaussian covers a
-// few rows of most tiles it is listed in, so whole rows of lanes are skipped. (Restricting the
-// columns too split the loop and GCC 12 stopped vectorising it.)
+// A tile is 16 rows of two 8-pixel chunks; a chunk is one AVX2 vector of floats. Each kernel below
+// runs over the chunks that Gaussian g's box touches (most Gaussians cover a few rows and one
+// chunk of most tiles they are listed in), and inside a chunk over its 8 lanes with a fixed trip
+// count the compiler turns into straight-line vector code.
+inline constexpr int kChunk = 8;
+inline constexpr int kChunksPerRow = kTileSize / kChunk;
+
+struct ChunkRange {
+  int row_lo, row_hi, col_lo, col_hi;  // rows [row_lo, row_hi), chunks [col_lo, col_hi) of a row
+};
+
 template <typename T>
-bool RowRange(const RasterState<T>& s, std::uint32_t g, int y0, int* lo, int* hi) {
-  const T my = s.mean2d[2 * g + 1], rad = T(s.radius[g]);
-  *lo = std::max(0, static_cast<int>(std::floor(my - rad)) - y0);
-  *hi = std::min(kTileSize, static_cast<int>(std::floor(my + rad)) - y0 + 1);
-  return *lo < *hi;
+[[gnu::always_inline]] inline bool Chunks(const RasterState<T>& s, std::uint32_t g, int x0, int y0, ChunkRange* c) {
+  const T mx = s.mean2d[2 * g], my = s.mean2d[2 * g + 1], ex = s.extent[2 * g], ey = s.extent[2 * g + 1];
+  c->row_lo = std::max(0, static_cast<int>(std::floor(my - ey)) - y0);
+  c->row_hi = std::min(kTileSize, static_cast<int>(std::floor(my + ey)) - y0 + 1);
+  c->col_lo = std::max(0, static_cast<int>(std::floor(mx - ex)) - x0) / kChunk;
+  c->col_hi = (std::min(kTileSize - 1, static_cast<int>(std::floor(mx + ex)) - x0) + kChunk) / kChunk;
+  return c->row_lo < c->row_hi && c->col_lo < c->col_hi;
 }
 
 template <typename T>
 void ForwardTile(int tile, RasterState<T>* s, T* image) {
-  using Index = typename RasterState<T>::Index;
+  // alive: 1 while the pixel is inside the image and not saturated. All state is arithmetic
+  // (no bools stored), so the chunk loop has no control flow.
   alignas(64) T px[kTilePixels], py[kTilePixels], alive[kTilePixels], tr[kTilePixels];
-  alignas(64) T cr[kTilePixels], cg[kTilePixels], cb[kTilePixels];
-  alignas(64) Index last[kTilePixels];
+  alignas(64) T cr[kTilePixels], cg[kTilePixels], cb[kTilePixels], last[kTilePixels];
   TilePixels(*s, tile, px, py, alive);
-  for (int p = 0; p < kTilePixels; ++p) tr[p] = T(1), cr[p] = cg[p] = cb[p] = T(0), last[p] = 0;
+  for (int p = 0; p < kTilePixels; ++p) tr[p] = T(1), cr[p] = cg[p] = cb[p] = T(0), last[p] = T(0);
   const int x0 = (tile % s->tiles_x) * kTileSize, y0 = (tile / s->tiles_x) * kTileSize;
   const std::uint32_t begin = s->tile_start[tile], end = s->tile_start[tile + 1];
   const T min_alpha = T(1.0 / 255.0);
   for (std::uint32_t k = begin; k < end; ++k) {
     const std::uint32_t g = s->tile_gauss[k];
-    const T mx = s->mean2d[2 * g], my = s->mean2d[2 * g + 1];
-    const T ca = s->conic[3 * g], cbb = s->conic[3 * g + 1], cc = s->conic[3 * g + 2];
-    const T op = s->opacity[g], r = s->rgb[3 * g], gg = s->rgb[3 * g + 1], b = s->rgb[3 * g + 2];
-    const Index kk = static_cast<Index>(k - begin + 1);
-    int row_lo, row_hi;
-    if (!RowRange(*s, g, y0, &row_lo, &row_hi)) continue;
-    {
+    ChunkRange range;
+    if (Chunks(*s, g, x0, y0, &range)) {
+      const T mx = s->mean2d[2 * g], my = s->mean2d[2 * g + 1];
+      const T ca = s->conic[3 * g], cbb = s->conic[3 * g + 1], cc = s->conic[3 * g + 2];
+      const T op = s->opacity[g], r = s->rgb[3 * g], gg = s->rgb[3 * g + 1], b = s->rgb[3 * g + 2];
+      const T kk = T(k - begin + 1);  // list position + 1, exact in float below 2^24
+      for (int row = range.row_lo; row < range.row_hi; ++row) {
+        for (int chunk = range.col_lo; chunk < range.col_hi; ++chunk) {
+          const int p0 = row * kTileSize + chunk * kChunk;
 #pragma omp simd
-      for (int p = row_lo * kTileSize; p < row_hi * kTileSize; ++p) {
-        const T dx = mx - px[p], dy = my - py[p];
-        const T power = T(-0.5) * (ca * dx * dx + cc * dy * dy) - cbb * dx * dy;
-        const T alpha = std::min(T(0.99), op * ExpNonPositive(std::min(power, T(0))));
-        const T test = tr[p] * (T(1) - alpha);
-        const bool ok = (alive[p] > T(0)) & (power <= T(0)) & (alpha >= min_alpha);  // & : no branches
-        const bool stop = ok & (test < T(1e-4));
-        const bool use = ok & !stop;
-        const T w = use ? alpha * tr[p] : T(0);
-        cr[p] += w * r, cg[p] += w * gg, cb[p] += w * b;
-        tr[p] = use ? test : tr[p];
-        last[p] = use ? kk : last[p];
-        alive[p] = stop ? T(0) : alive[p];
+          for (int q = p0; q < p0 + kChunk; ++q) {
+            const T dx = mx - px[q], dy = my - py[q];
+            const T power = T(-0.5) * (ca * dx * dx + cc * dy * dy) - cbb * dx * dy;
+            const T raw = std::min(T(0.99), op * ExpNonPositive(std::min(power, T(0))));
+            // Chained selects, not `a & b` of bools: GCC 12 cannot vectorise the bool-to-int
+            // conversion that combining comparisons creates.
+            T alpha = raw >= min_alpha ? raw : T(0);
+            alpha = power <= T(0) ? alpha : T(0);
+            alpha *= alive[q];
+            const T test = tr[q] * (T(1) - alpha);
+            const T go = test < T(1e-4) ? T(0) : T(1);  // this one would saturate: stop before it
+            alpha *= go;
+            alive[q] *= go;
+            const T w = alpha * tr[q];
+            cr[q] += w * r, cg[q] += w * gg, cb[q] += w * b;
+            tr[q] *= T(1) - alpha;
+            last[q] = alpha > T(0) ? kk : last[q];
+          }
+        }
       }
     }
     if (((k - begin) & 31) == 31) {
@@ -242,84 +265,96 @@ void ForwardTile(int tile, RasterState<T>* s, T* image) {
     image[hw + at] = cg[p] + tr[p] * s->bg[1];
     image[2 * hw + at] = cb[p] + tr[p] * s->bg[2];
     s->final_t[at] = tr[p];
-    s->n_contrib[at] = last[p];
+    s->n_contrib[at] = static_cast<typename RasterState<T>::Index>(last[p]);
   }
 }
 
 template <typename T>
 void BackwardTile(int tile, const T* dl_dimage, RasterState<T>* s) {
-  using Index = typename RasterState<T>::Index;
   alignas(64) T px[kTilePixels], py[kTilePixels], inside[kTilePixels], tr[kTilePixels];
   alignas(64) T ar[kTilePixels], ag[kTilePixels], ab[kTilePixels], la[kTilePixels];
   alignas(64) T lr[kTilePixels], lg[kTilePixels], lb[kTilePixels];
-  alignas(64) T dr[kTilePixels], dg[kTilePixels], db[kTilePixels], bgdot[kTilePixels];
-  alignas(64) Index last[kTilePixels];
+  alignas(64) T dr[kTilePixels], dg[kTilePixels], db[kTilePixels], bgdot[kTilePixels], last[kTilePixels];
   TilePixels(*s, tile, px, py, inside);
   const int x0 = (tile % s->tiles_x) * kTileSize, y0 = (tile / s->tiles_x) * kTileSize;
   const std::size_t hw = static_cast<std::size_t>(s->width) * s->height;
-  Index max_last = 0;
+  std::uint32_t max_last = 0;
   for (int p = 0; p < kTilePixels; ++p) {
     ar[p] = ag[p] = ab[p] = la[p] = lr[p] = lg[p] = lb[p] = T(0);
     const int x = x0 + p % kTileSize, y = y0 + p / kTileSize;
     if (inside[p] == T(0)) {
-      tr[p] = T(1), dr[p] = dg[p] = db[p] = bgdot[p] = T(0), last[p] = 0;
+      tr[p] = T(1), dr[p] = dg[p] = db[p] = bgdot[p] = T(0), last[p] = T(0);
       continue;
     }
     const std::size_t at = static_cast<std::size_t>(y) * s->width + x;
     tr[p] = s->final_t[at];
-    last[p] = s->n_contrib[at];
+    last[p] = T(s->n_contrib[at]);
     dr[p] = dl_dimage[at], dg[p] = dl_dimage[hw + at], db[p] = dl_dimage[2 * hw + at];
     bgdot[p] = tr[p] * (s->bg[0] * dr[p] + s->bg[1] * dg[p] + s->bg[2] * db[p]);
-    max_last = std::max(max_last, last[p]);
+    max_last = std::max(max_last, static_cast<std::uint32_t>(s->n_contrib[at]));
   }
   const std::uint32_t begin = s->tile_start[tile], end = s->tile_start[tile + 1];
-  for (std::uint32_t k = begin + static_cast<std::uint32_t>(max_last); k < end; ++k) {
+  for (std::uint32_t k = begin + max_last; k < end; ++k) {
     std::fill_n(&s->pair_grads[9 * std::size_t(s->tile_pair[k])], 9, T(0));
   }
   const T min_alpha = T(1.0 / 255.0);
-  for (Index j = max_last - 1; j >= 0; --j) {
-    const std::uint32_t k = begin + static_cast<std::uint32_t>(j);
+  for (std::uint32_t j = max_last; j-- > 0;) {
+    const std::uint32_t k = begin + j;
     const std::uint32_t g = s->tile_gauss[k];
-    const T mx = s->mean2d[2 * g], my = s->mean2d[2 * g + 1];
-    const T ca = s->conic[3 * g], cbb = s->conic[3 * g + 1], cc = s->conic[3 * g + 2];
-    const T op = s->opacity[g], r = s->rgb[3 * g], gg = s->rgb[3 * g + 1], b = s->rgb[3 * g + 2];
-    T g_mx = 0, g_my = 0, g_a = 0, g_b = 0, g_c = 0, g_o = 0, g_r = 0, g_g = 0, g_bl = 0;
-    int row_lo = 0, row_hi = 0;
-    RowRange(*s, g, y0, &row_lo, &row_hi);
-    {
-#pragma omp simd reduction(+ : g_mx, g_my, g_a, g_b, g_c, g_o, g_r, g_g, g_bl)
-      for (int p = row_lo * kTileSize; p < row_hi * kTileSize; ++p) {
-        const T dx = mx - px[p], dy = my - py[p];
-        const T power = T(-0.5) * (ca * dx * dx + cc * dy * dy) - cbb * dx * dy;
-        const T gauss = ExpNonPositive(std::min(power, T(0)));
-        const T raw = op * gauss;
-        const T alpha = std::min(T(0.99), raw);
-        const bool use = (j < last[p]) & (power <= T(0)) & (alpha >= min_alpha);
-        const T one_minus = T(1) - alpha;
-        const T tprev = tr[p] / one_minus;
-        const T w = use ? alpha * tprev : T(0);
-        g_r += w * dr[p], g_g += w * dg[p], g_bl += w * db[p];
-        const T nar = la[p] * lr[p] + (T(1) - la[p]) * ar[p];
-        const T nag = la[p] * lg[p] + (T(1) - la[p]) * ag[p];
-        const T nab = la[p] * lb[p] + (T(1) - la[p]) * ab[p];
-        const T dl_dalpha = ((r - nar) * dr[p] + (gg - nag) * dg[p] + (b - nab) * db[p]) * tprev - bgdot[p] / one_minus;
-        const bool smooth = use & (raw < T(0.99));  // the clamp at 0.99 has zero slope
-        g_o += smooth ? gauss * dl_dalpha : T(0);
-        const T dl_dpower = smooth ? op * gauss * dl_dalpha : T(0);
-        g_mx += dl_dpower * (-ca * dx - cbb * dy);
-        g_my += dl_dpower * (-cc * dy - cbb * dx);
-        g_a += dl_dpower * (T(-0.5) * dx * dx);
-        g_c += dl_dpower * (T(-0.5) * dy * dy);
-        g_b += dl_dpower * (-dx * dy);
-        tr[p] = use ? tprev : tr[p];
-        ar[p] = use ? nar : ar[p], ag[p] = use ? nag : ag[p], ab[p] = use ? nab : ab[p];
-        la[p] = use ? alpha : la[p];
-        lr[p] = use ? r : lr[p], lg[p] = use ? gg : lg[p], lb[p] = use ? b : lb[p];
+    // Per-lane partial sums over the chunks, reduced once per (tile, Gaussian).
+    alignas(64) T acc[9][kChunk] = {};
+    ChunkRange range;
+    if (Chunks(*s, g, x0, y0, &range)) {
+      const T mx = s->mean2d[2 * g], my = s->mean2d[2 * g + 1];
+      const T ca = s->conic[3 * g], cbb = s->conic[3 * g + 1], cc = s->conic[3 * g + 2];
+      const T op = s->opacity[g], r = s->rgb[3 * g], gg = s->rgb[3 * g + 1], b = s->rgb[3 * g + 2];
+      const T jf = T(j);
+      for (int row = range.row_lo; row < range.row_hi; ++row) {
+        for (int chunk = range.col_lo; chunk < range.col_hi; ++chunk) {
+          const int p0 = row * kTileSize + chunk * kChunk;
+#pragma omp simd
+          for (int l = 0; l < kChunk; ++l) {
+            const int q = p0 + l;
+            const T dx = mx - px[q], dy = my - py[q];
+            const T power = T(-0.5) * (ca * dx * dx + cc * dy * dy) - cbb * dx * dy;
+            const T gauss = ExpNonPositive(std::min(power, T(0)));
+            const T raw = op * gauss;
+            const T alpha = std::min(T(0.99), raw);
+            T used = alpha >= min_alpha ? alpha : T(0);  // chained selects as in ForwardTile
+            used = power <= T(0) ? used : T(0);
+            used = jf < last[q] ? used : T(0);
+            const bool use = used > T(0);
+            const T one_minus = T(1) - alpha;
+            const T tprev = tr[q] / one_minus;
+            const T w = use ? alpha * tprev : T(0);
+            acc[6][l] += w * dr[q], acc[7][l] += w * dg[q], acc[8][l] += w * db[q];
+            const T nar = la[q] * lr[q] + (T(1) - la[q]) * ar[q];
+            const T nag = la[q] * lg[q] + (T(1) - la[q]) * ag[q];
+            const T nab = la[q] * lb[q] + (T(1) - la[q]) * ab[q];
+            const T dl_dalpha = ((r - nar) * dr[q] + (gg - nag) * dg[q] + (b - nab) * db[q]) * tprev - bgdot[q] / one_minus;
+            T dl_dgauss = use ? dl_dalpha : T(0);
+            dl_dgauss = raw < T(0.99) ? dl_dgauss : T(0);  // the clamp at 0.99 has zero slope
+            acc[5][l] += gauss * dl_dgauss;
+            const T dl_dpower = op * gauss * dl_dgauss;
+            acc[0][l] += dl_dpower * (-ca * dx - cbb * dy);
+            acc[1][l] += dl_dpower * (-cc * dy - cbb * dx);
+            acc[2][l] += dl_dpower * (T(-0.5) * dx * dx);
+            acc[3][l] += dl_dpower * (-dx * dy);
+            acc[4][l] += dl_dpower * (T(-0.5) * dy * dy);
+            tr[q] = use ? tprev : tr[q];
+            ar[q] = use ? nar : ar[q], ag[q] = use ? nag : ag[q], ab[q] = use ? nab : ab[q];
+            la[q] = use ? alpha : la[q];
+            lr[q] = use ? r : lr[q], lg[q] = use ? gg : lg[q], lb[q] = use ? b : lb[q];
+          }
+        }
       }
     }
     T* out = &s->pair_grads[9 * std::size_t(s->tile_pair[k])];
-    out[0] = g_mx, out[1] = g_my, out[2] = g_a, out[3] = g_b, out[4] = g_c, out[5] = g_o;
-    out[6] = g_r, out[7] = g_g, out[8] = g_bl;
+    for (int c = 0; c < 9; ++c) {
+      T sum = 0;
+      for (int l = 0; l < kChunk; ++l) sum += acc[c][l];
+      out[c] = sum;
+    }
   }
 }
 
@@ -415,7 +450,7 @@ void RasterizeForward(const GaussiansT<T>& model, const RasterCamera& camera, in
   s->tiles_y = (camera.height + kTileSize - 1) / kTileSize;
   for (int c = 0; c < 3; ++c) s->bg[c] = bg[c];
   s->cam_points.resize(3 * n), s->mean2d.resize(2 * n), s->conic.resize(3 * n), s->rgb.resize(3 * n);
-  s->opacity.resize(n), s->radius.resize(n), s->rect.resize(4 * n), s->clamped.resize(3 * n), s->depth.resize(n);
+  s->opacity.resize(n), s->radius.resize(n), s->extent.resize(2 * n), s->rect.resize(4 * n), s->clamped.resize(3 * n), s->depth.resize(n);
   const std::size_t hw = static_cast<std::size_t>(camera.width) * camera.height;
   s->final_t.resize(hw), s->n_contrib.resize(hw);
   const CameraT<T> cam(camera);

@@ -35,6 +35,7 @@ struct RasterState {
   std::vector<T> rgb;         // 3N view-dependent colour
   std::vector<T> opacity;     // N sigmoid(logit)
   std::vector<int> radius;    // N pixels, 0 when culled
+  std::vector<T> extent;      // 2N half-width, half-height (pixels) of the box outside which alpha < 1/255
   std::vector<std::int32_t> rect;     // 4N tile range [x0, x1) x [y0, y1)
   std::vector<std::uint8_t> clamped;  // 3N colour channel clamped at 0
   std::vector<T> depth;

@@ -424,7 +424,10 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
       spdlog::debug("splat: iteration {}: cloned {} split {} pruned {} capped {} -> {} Gaussians", it, r.cloned, r.split,
                     r.pruned, r.capped, state.model.size());
     }
-    if (options.opacity_reset_every > 0 && it <= options.densify_until && it % options.opacity_reset_every == 0) {
+    // Not in the last third of a reset interval: a reset at (or near) the last iteration would
+    // ship a transparent model (a 3000-iteration run evaluated at 8 dB held-out for this).
+    if (options.opacity_reset_every > 0 && it <= options.densify_until && it % options.opacity_reset_every == 0 &&
+        options.iterations - it >= options.opacity_reset_every / 3) {
       ResetOpacity(0.01f, &state.model, &state.adam);
     }
     state.iteration = it;

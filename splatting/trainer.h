@@ -34,7 +34,7 @@ struct SplatOptions {
   double densify_grad_threshold = 2e-4;
   double percent_dense = 0.01;
   double min_opacity = 0.005;
-  int opacity_reset_every = 3000;    // 0 disables
+  int opacity_reset_every = 3000;    // 0 disables; skipped within a third of an interval of the end
   std::int64_t max_gaussians = 1000000;  // cap on the model size (0 = none)
   std::array<double, 3> background = {0.0, 0.0, 0.0};
   int random_init = 20000;           // Gaussians of the random initialisation (when no points are given)

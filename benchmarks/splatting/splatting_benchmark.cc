@@ -131,7 +131,7 @@ void BM_TrainStep(benchmark::State& st) {
 void Args(benchmark::internal::Benchmark* b) {
   for (int n : {100000, 500000})
     for (int t : {1, 2}) b->Args({n, t});
-  b->ArgNames({"gaussians", "threads"})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+  b->ArgNames({"gaussians", "threads"})->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(3.0);
 }
 
 BENCHMARK(BM_Forward)->Apply(Args);
@@ -146,6 +146,10 @@ int main(int argc, char** argv) {
   benchmark::AddCustomContext("cpu", mavis::CpuModel());
   benchmark::AddCustomContext("cores", mavis::Shell("nproc"));
   benchmark::AddCustomContext("load_average", mavis::LoadAverage());
+  // See docs/splatting.md: AVX2 (the build targets x86-64-v3), 2 FMA pipes x 8 float lanes x 2.
+  benchmark::AddCustomContext("roofline",
+                              "peak 32 FLOP/cycle/core (AVX2 FMA) = 67 GFLOP/s/core at 2.1 GHz; forward ~35 FLOP, "
+                              "backward ~90 FLOP per pixel evaluation; compute-bound (tile data in L1)");
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
   return 0;

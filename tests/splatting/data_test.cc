@@ -1,8 +1,10 @@
 #include "splatting/data.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
@@ -40,6 +42,7 @@ TEST(LoadTrainingData, CaptureLogIsUndistortedCachedAndSplit) {
       CaptureFrame f;
       f.id = i;
       f.timestamp = 0.1 * i;
+      f.instance = 4;
       RasterCamera rc = testing::TestCamera(w, h, 80);
       rc.cam_from_world = testing::OrbitCamFromWorld(0.5 * i, 3.0, 0.3);
       f.world_from_cam = rc.cam_from_world.Inverse();
@@ -82,6 +85,21 @@ TEST(LoadTrainingData, CaptureLogIsUndistortedCachedAndSplit) {
   EXPECT_EQ(std::distance(std::filesystem::directory_iterator(o.cache_dir), std::filesystem::directory_iterator{}), 1);
   data.views[3].load_image(&again);
   EXPECT_EQ(image, again);  // from the cache, bit for bit
+
+  // Without masks/, a capture log with --instance takes its mask from the simulator's
+  // ground-truth instance image (gt/<id>_instance.png, id + 1).
+  std::filesystem::create_directories(root / "log" / "gt");
+  cv::Mat ids(h, w, CV_16U, cv::Scalar(0));
+  cv::rectangle(ids, cv::Rect(10, 10, 30, 20), cv::Scalar(5), -1);
+  for (int i = 0; i < 9; ++i) WriteImage(root / "log" / "gt" / fmt::format("{:06d}_instance.png", i), ids);
+  o.instance = 4;
+  const TrainingData gt_masked = LoadTrainingData(o);
+  o.instance = -1;
+  ASSERT_TRUE(bool(gt_masked.views[2].load_mask));
+  std::vector<unsigned char> gt_mask;
+  gt_masked.views[2].load_mask(&gt_mask);
+  EXPECT_EQ(std::count(gt_mask.begin(), gt_mask.end(), 1), 30 * 20);
+  EXPECT_FALSE(bool(data.views[2].load_mask));  // no --instance: no mask
 
   // Instance masks from LOG/masks/<stem>.png give masked metrics.
   std::filesystem::create_directories(root / "log" / "masks");

@@ -60,6 +60,16 @@ TEST(TrainSplat, PsnrRisesOnASyntheticScene) {
   EXPECT_TRUE(std::filesystem::exists(dir / "metrics.json"));
 }
 
+TEST(TrainSplat, NoOpacityResetAtTheEnd) {
+  // A reset due on the last iteration would ship a nearly transparent model.
+  const TrainingData data = SyntheticData(Truth(), 24, 64, 48);
+  SplatOptions o = SmallRun(100);
+  const double plain = TrainSplat(o, data, TempDir("no_reset"))["psnr"];
+  o.opacity_reset_every = 100;
+  const double due = TrainSplat(o, data, TempDir("reset_due"))["psnr"];
+  EXPECT_NEAR(due, plain, 1e-9);
+}
+
 std::string FileBytes(const std::filesystem::path& path) { return ReadTextFile(path); }
 
 TEST(TrainSplat, ResumeEqualsAnUninterruptedRun) {
