@@ -41,6 +41,9 @@ void SegmentOptions::Check() const {
   positive(wall_gap, "wall_gap");
   positive(wall_max_thickness, "wall_max_thickness");
   positive(wall_sample_radius, "wall_sample_radius");
+  positive(wall_occluder_distance, "wall_occluder_distance");
+  MAVIS_CHECK_INPUT(wall_min_fill >= 0.0 && wall_min_fill <= 1.0, "segment.wall_min_fill must be in [0, 1], got {}",
+                    wall_min_fill);
   positive(cluster_tolerance, "cluster_tolerance");
   positive(column_max_width, "column_max_width");
   positive(column_cell, "column_cell");
@@ -275,6 +278,7 @@ class Segmenter {
   std::vector<std::vector<int>> SplitByVerticalOccupancy(const std::vector<int>& voxels) const;
   double FloorZ(double x, double y) const { return ground_found_ ? ground_.SurfaceZAt(x, y) : z_lo_; }
   double RoofZ(double x, double y) const { return roof_found_ ? roof_.SurfaceZAt(x, y) : z_hi_; }
+  void Risers(int ground_id);
   void Finish();
 
   const SegmentOptions& o_;
@@ -591,9 +595,12 @@ void Segmenter::FindColumns(bool split) {
     Column& c = columns_[k];
     const ColumnSection& s = c.section;
     const Eigen::Vector2d u(std::cos(s.yaw), std::sin(s.yaw)), w(-std::sin(s.yaw), std::cos(s.yaw));
-    const double near = o_.voxel_size;
+    // Only faces (horizontal normals) on the outline: the beams crossing over the column are
+    // flat underneath and their sides lie inside the column's outline.
+    const double near = 0.5 * o_.voxel_size;
     for (std::size_t v = 0; v < state_.size(); ++v) {
       if (!in_roof_band_[v] || state_[v] == kColumn || state_[v] == kWall) continue;
+      if (!vox_.normal[v].allFinite() || std::abs(vox_.normal[v].z()) > 0.5) continue;
       const Eigen::Vector2d d = vox_.centre[v].head<2>().cast<double>() - s.centre;
       double off;
       if (s.round) {
@@ -676,10 +683,30 @@ void Segmenter::FindWalls() {
     }
     // Connected pieces of the plane become wall instances when long and tall enough.
     const Eigen::Vector3d u = AlongWall(plane.head<3>());
+    const double cell = 2 * o_.voxel_size;
+    // Stretches of the plane occupied only under the roof are beam faces: a wall (door
+    // lintels included) also has faces below the beams. They leave the pool.
+    {
+      std::map<int, std::set<int>> low;
+      for (int v : inliers) {
+        if (in_roof_band_[v]) continue;
+        low[static_cast<int>(std::floor(u.dot(vox_.centre[v].cast<double>()) / cell))].insert(
+            static_cast<int>(std::floor(vox_.centre[v].z() / cell)));
+      }
+      std::vector<int> kept;
+      for (int v : inliers) {
+        const auto it = low.find(static_cast<int>(std::floor(u.dot(vox_.centre[v].cast<double>()) / cell)));
+        if (it != low.end() && it->second.size() >= 2) {
+          kept.push_back(v);
+        } else {
+          state_[v] = kNotWall;
+        }
+      }
+      inliers = std::move(kept);
+    }
     std::vector<Eigen::Vector2d> st;
     for (int v : inliers) st.emplace_back(u.dot(vox_.centre[v].cast<double>()), vox_.centre[v].z());
     int count = 0;
-    const double cell = 2 * o_.voxel_size;
     const std::vector<int> component =
         GridComponents(st, cell, std::max(1, static_cast<int>(std::ceil(o_.wall_gap / cell))), &count);
     std::vector<Wall> pieces(count);
@@ -696,7 +723,13 @@ void Segmenter::FindWalls() {
       // A wall is long over most of its height (a column face beside a crate is not).
       int long_rows = 0;
       for (const auto& [row, cells] : rows[k]) long_rows += cells.size() * cell >= o_.wall_min_length;
-      const bool wall = piece.s_max - piece.s_min >= o_.wall_min_length && long_rows * cell >= o_.wall_min_height;
+      // Walls are solid where seen; frames (scaffold towers, racks) fill little of their rectangle.
+      std::size_t filled = 0;
+      for (const auto& [row, cells] : rows[k]) filled += cells.size();
+      const double area_cells = std::max(1.0, std::ceil((piece.s_max - piece.s_min) / cell) *
+                                                  std::ceil((piece.z_max - piece.z_min) / cell));
+      const bool wall = piece.s_max - piece.s_min >= o_.wall_min_length && long_rows * cell >= o_.wall_min_height &&
+                        static_cast<double>(filled) >= o_.wall_min_fill * area_cells;
       for (int v : piece.voxels) state_[v] = wall ? kWall : kNotWall;
       if (wall) walls_.push_back(std::move(piece));
     }
@@ -725,7 +758,28 @@ void Segmenter::MergeWalls() {
       }
       const double overlap = std::min(a.s_max, bs_max) - std::max(a.s_min, bs_min);
       const double z_overlap = std::min(a.z_max, b.z_max) - std::max(a.z_min, b.z_min);
-      if (overlap > 0.5 * std::min(a.s_max - a.s_min, bs_max - bs_min) && z_overlap > 0) dsu.Join(i, j);
+      if (overlap > 0.5 * std::min(a.s_max - a.s_min, bs_max - bs_min) && z_overlap > 0) {
+        dsu.Join(i, j);
+        continue;
+      }
+      // Pieces of one face apart along the wall, the gap hidden behind another wall in front
+      // (a room built against an outer wall): one wall. An open gap (a passage) keeps them apart.
+      if (overlap >= 0 || z_overlap <= 0 || std::abs(na.dot(cb) + a.plane(3)) > 2 * o_.plane_distance) continue;
+      const double gap_lo = std::min(a.s_max, bs_max), gap_hi = std::max(a.s_min, bs_min);
+      for (int k = 0; k < n; ++k) {
+        if (k == i || k == j) continue;
+        const Wall& c = walls_[k];
+        const Eigen::Vector3d uc = AlongWall(c.plane.head<3>());
+        const Eigen::Vector3d mid = uc * (0.5 * (c.s_min + c.s_max)) - c.plane.head<3>() * c.plane(3);
+        const double s0 = u.dot(mid + uc * (0.5 * (c.s_max - c.s_min))), s1 = u.dot(mid - uc * (0.5 * (c.s_max - c.s_min)));
+        // In front: on the side of the map's centroid (the inside), within reach.
+        const double front = na.dot(mid) + a.plane(3), inside = na.dot(centroid_) + a.plane(3);
+        if (std::min(s0, s1) <= gap_lo + o_.voxel_size && std::max(s0, s1) >= gap_hi - o_.voxel_size &&
+            front * inside > 0 && std::abs(front) > o_.wall_max_thickness && std::abs(front) < o_.wall_occluder_distance) {
+          dsu.Join(i, j);
+          break;
+        }
+      }
     }
   }
   std::vector<Wall> merged;
@@ -766,6 +820,53 @@ void Segmenter::AbsorbIntoWalls() {
       break;
     }
   }
+}
+
+void Segmenter::Risers(int ground_id) {
+  // The vertical faces between two floor levels (the front of a dock, the sides of a ramp)
+  // are ground: unlabelled points with floor both below and at or above them close by.
+  if (!ground_found_) return;
+  const std::size_t n = points_.size();
+  const auto ground = static_cast<std::uint8_t>(Label::kGround);
+  Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (out_.label[i] == ground) lo = lo.cwiseMin(points_[i].head<2>().cast<double>()), hi = hi.cwiseMax(points_[i].head<2>().cast<double>());
+  }
+  if (!(lo.array() <= hi.array()).all()) return;
+  const double cell = std::max(2 * o_.voxel_size, std::sqrt((hi - lo).prod() / 1e7));
+  const int w = static_cast<int>((hi.x() - lo.x()) / cell) + 1, h = static_cast<int>((hi.y() - lo.y()) / cell) + 1;
+  const float inf = std::numeric_limits<float>::infinity();
+  std::vector<float> z_min(static_cast<std::size_t>(w) * h, inf), z_max(z_min.size(), -inf);
+  auto cell_of = [&](const Eigen::Vector3f& p, int* cx, int* cy) {
+    *cx = static_cast<int>(std::floor((p.x() - lo.x()) / cell)), *cy = static_cast<int>(std::floor((p.y() - lo.y()) / cell));
+  };
+  for (std::size_t i = 0; i < n; ++i) {
+    if (out_.label[i] != ground) continue;
+    int cx, cy;
+    cell_of(points_[i], &cx, &cy);
+    const std::size_t c = static_cast<std::size_t>(std::clamp(cy, 0, h - 1)) * w + std::clamp(cx, 0, w - 1);
+    z_min[c] = std::min(z_min[c], points_[i].z()), z_max[c] = std::max(z_max[c], points_[i].z());
+  }
+  const float tolerance = static_cast<float>(o_.surface_band), max_step = static_cast<float>(o_.min_room_height);
+  ParallelFor(n, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      if (!finite_[i] || out_.label[i] != 0 || out_.instance[i] >= 0) continue;
+      const Eigen::Vector3f& p = points_[i];
+      int cx, cy;
+      cell_of(p, &cx, &cy);
+      float below = inf, above = -inf;
+      for (int y = std::max(0, cy - 1); y <= std::min(h - 1, cy + 1); ++y) {
+        for (int x = std::max(0, cx - 1); x <= std::min(w - 1, cx + 1); ++x) {
+          const std::size_t c = static_cast<std::size_t>(y) * w + x;
+          if (z_min[c] <= p.z()) below = std::min(below, z_min[c]);
+          if (z_max[c] >= p.z() - tolerance) above = std::max(above, z_max[c]);
+        }
+      }
+      if (below < inf && above > -inf && above - below > tolerance && above - below < max_step) {
+        out_.label[i] = ground, out_.instance[i] = ground_id;
+      }
+    }
+  }, 8192);
 }
 
 void Segmenter::Finish() {
@@ -815,6 +916,21 @@ void Segmenter::Finish() {
       std::int32_t& instance = out_.instance[i];
       if (label == ground || label == roof) {
         instance = label == ground ? ground_id : roof_id;
+        // The foot and head of a wall: closer to a wall face than to the cloth.
+        const float cloth = label == ground ? ground_.distance[i] : roof_.distance[i];
+        const Eigen::Vector3d p = points_[i].cast<double>();
+        for (std::size_t k = 0; k < walls_.size(); ++k) {
+          const Wall& w = walls_[k];
+          const double d = w.plane.head<3>().dot(p) + w.plane(3);
+          if (d < w.d_min - o_.plane_distance || d > w.d_max + o_.plane_distance) continue;
+          const double s = AlongWall(w.plane.head<3>()).dot(p);
+          if (s < w.s_min || s > w.s_max || p.z() < w.z_min - o_.voxel_size || p.z() > w.z_max + o_.voxel_size) continue;
+          const double face = d < w.d_min ? w.d_min - d : d > w.d_max ? d - w.d_max : std::min(d - w.d_min, w.d_max - d);
+          if (face < cloth) {
+            label = static_cast<std::uint8_t>(Label::kWall), instance = first_wall + static_cast<std::int32_t>(k);
+            break;
+          }
+        }
         continue;
       }
       const int v = vox_.of_point[i];
@@ -838,6 +954,8 @@ void Segmenter::Finish() {
       }
     }
   }, 8192);
+
+  Risers(ground_id);
 
   // Counts and bounds in one pass, then ids renumbered over the non-empty instances.
   std::vector<std::int64_t> count(list.size(), 0);

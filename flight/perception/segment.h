@@ -19,7 +19,7 @@ struct SegmentOptions {
   int normal_neighbours = 12;           // k nearest voxels for a normal
   double surface_max_angle_deg = 35.0;  // ground/roof points: normal within this of the ground normal
   double surface_band = 0.12;           // m, ground/roof points: this close to the cloth (noise, not pallets)
-  double roof_band = 0.75;              // m, what hangs this far below the roof is roof (beams), unless wall/column
+  double roof_band = 0.85;              // m, what hangs this far below the roof is roof (beams), unless wall/column
   double roof_max_angle_deg = 15.0;     // roof plane normal within this of minus the ground normal
   double min_room_height = 1.5;         // m, roof at least this far above the floor
   double plane_distance = 0.06;         // m, RANSAC inlier distance of a wall plane
@@ -31,6 +31,8 @@ struct SegmentOptions {
   double wall_gap = 0.4;                // m, gaps bridged when splitting a plane into instances
   double wall_max_thickness = 0.6;      // m, two parallel faces closer than this are one wall
   double wall_sample_radius = 1.5;      // m, RANSAC draws its 3 points within this radius
+  double wall_min_fill = 0.4;           // share of a wall's rectangle it covers (frames cover less)
+  double wall_occluder_distance = 5.0;  // m, pieces of one face merge across a gap hidden by a wall this close
   int ransac_iterations = 200;          // per plane (samples are local, so good ones are common)
   int ransac_sample = 20000;            // voxels a plane hypothesis is scored on
   int max_planes = 400;                 // upper bound of RANSAC rounds
@@ -48,7 +50,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(SegmentOptions, csf, voxel_size,
                                                 roof_max_angle_deg, min_room_height, plane_distance,
                                                 normal_distance_weight, wall_normal_angle_deg,
                                                 wall_max_tilt_deg, wall_min_length, wall_min_height, wall_gap,
-                                                wall_max_thickness, wall_sample_radius, ransac_iterations,
+                                                wall_max_thickness, wall_sample_radius, wall_min_fill,
+                                                wall_occluder_distance, ransac_iterations,
                                                 ransac_sample, max_planes, cluster_tolerance,
                                                 cluster_min_points, column_min_height_ratio, column_max_width,
                                                 column_max_tilt_deg, column_cell, column_slice)

@@ -43,6 +43,39 @@ TEST(Segment, HallMatchesTruth) {
   EXPECT_EQ(columns, 4);
 }
 
+// A raised dock (its front and side faces are ground in the truth, like the site generator's)
+// and a beam under the roof crossing two columns: risers are ground, the beam is roof and
+// neither the beam nor the columns become walls.
+TEST(Segment, DockRisersAndBeamOverColumns) {
+  test::SceneBuilder b(4);
+  b.cloud = test::MakeHall(4);
+  b.Rect({18, 10, 1.2}, {6, 0, 0}, {0, 4, 0}, test::kGround, 0);
+  b.Rect({18, 10, 0}, {6, 0, 0}, {0, 0, 1.2}, test::kGround, 0);
+  b.Rect({18, 10, 0}, {0, 4, 0}, {0, 0, 1.2}, test::kGround, 0);
+  const std::size_t beam_begin = b.cloud.size();
+  b.Box({0.2, 6.8, 4.3}, {15.8, 7.2, 5.0}, test::kRoof, 1, false);
+  const std::size_t beam_end = b.cloud.size();
+  const LabelledCloud& cloud = b.cloud;
+  const Segmentation s = Segment(SegmentOptions{}, cloud.points);
+  const nlohmann::json m = SegmentMetrics(s.label, s.instance, cloud.label, cloud.instance);
+  EXPECT_EQ(m["column"]["f1"].get<double>(), 1.0) << m.dump();
+  EXPECT_EQ(m["wall"]["f1"].get<double>(), 1.0) << m.dump();
+  EXPECT_GE(m["ground"]["f1"].get<double>(), 0.98) << m.dump();
+  EXPECT_GE(m["roof"]["f1"].get<double>(), 0.98) << m.dump();
+  int riser = 0, riser_ground = 0, beam_roof = 0;
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const auto& p = cloud.points[i];
+    if (cloud.label[i] == test::kGround && p.z() > 0.2 && p.z() < 1.0 && (std::abs(p.y() - 10) < 0.05 || std::abs(p.x() - 18) < 0.05)) {
+      ++riser;
+      riser_ground += s.label[i] == test::kGround;
+    }
+  }
+  for (std::size_t i = beam_begin; i < beam_end; ++i) beam_roof += s.label[i] == test::kRoof;
+  ASSERT_GT(riser, 100);
+  EXPECT_GE(riser_ground, 0.9 * riser);
+  EXPECT_GE(beam_roof, 0.9 * static_cast<double>(beam_end - beam_begin));
+}
+
 TEST(Segment, ColumnSectionRoundVersusRectangle) {
   std::vector<Eigen::Vector2d> circle, box;
   for (int k = 0; k < 400; ++k) {
