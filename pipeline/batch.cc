@@ -15,7 +15,7 @@ namespace fs = std::filesystem;
 
 // Top-level keys of a batch config; each stage key holds that stage's options.
 const std::set<std::string> kKeys = {"name", "site", "survey", "segment", "instances", "orbit",
-                                     "capture", "log", "triage", "refine", "splat"};
+                                     "capture", "plan", "fly", "log", "triage", "refine", "splat"};
 // Keys of `log`, the post-flight source: a capture log (e.g. from `mavis import`) and what to model in it.
 const std::set<std::string> kLogKeys = {"path", "instances", "map", "site"};
 
@@ -93,9 +93,10 @@ nlohmann::json DemoConfig() {
   return {{"name", "demo"},
           {"site", {{"preset", "small"}, {"seed", 1}}},
           {"instances", {{"classes", {"column"}}, {"max", 1}}},
-          // One frame a second along a 0.5 m/s orbit: about a minute of flight, tens of frames.
-          {"capture", {{"width", 640}, {"height", 480}, {"fps", 1.0}}},
-          {"splat", {{"iterations", 1000}, {"downscale", 2}}}};
+          // The autonomous flight: exploration, then a spiral scan at 0.5 m/s with one 640 × 480
+          // frame a second (the plan camera at half size): about three minutes of flight.
+          {"fly", {{"capture", {{"fps", 1.0}}}}},
+          {"splat", {{"iterations", 2000}, {"downscale", 2}, {"max_gaussians", 100000}}}};
 }
 
 nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const fs::path& config_dir) {
@@ -126,7 +127,7 @@ nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const fs::path
     }
     for (const char* key : {"path", "instances"})
       MAVIS_CHECK_INPUT(log.contains(key), "batch config: log.{} is required for a post-flight batch", key);
-    for (const char* key : {"site", "survey", "segment", "orbit", "capture"})
+    for (const char* key : {"site", "survey", "segment", "orbit", "capture", "plan", "fly"})
       MAVIS_CHECK_INPUT(out[key].empty(), "batch config: '{}' has no effect with 'log' (the flight is given)", key);
     for (auto& [key, value] : log.items()) {
       fs::path p = value.get<std::string>();
@@ -135,6 +136,10 @@ nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const fs::path
       value = fs::absolute(p).lexically_normal().string();
     }
   }
+  MAVIS_CHECK_INPUT(!config.contains("fly") || out["orbit"].empty(),
+                    "batch config: give 'fly' (autonomous flight) or 'orbit' (scripted capture), not both");
+  MAVIS_CHECK_INPUT(!config.contains("fly") || out["capture"].empty(),
+                    "batch config: with 'fly', camera options go in fly.capture");
   nlohmann::json& sel = out["instances"];
   if (!sel.contains("classes")) sel["classes"] = {"column", "wall"};
   if (!sel.contains("max")) sel["max"] = 0;
@@ -220,6 +225,25 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
   selected = SelectInstances(config, dir_of("segment"), dir_of("site") / "site");
   MAVIS_CHECK_INPUT(!selected.empty(), "segmentation found no instance of the classes {} to inspect",
                     config["instances"]["classes"].dump());
+  if (raw_config.contains("fly")) {
+    // The autonomous flight: one plan and one mission over every selected instance.
+    nlohmann::json fly = config["fly"];
+    fly["instances"] = nlohmann::json::array();
+    for (const auto& s : selected) fly["instances"].push_back(s.instance.at("id"));
+    // Masks for the masked PSNR come from the simulator's instance images: one instance a flight.
+    const int mask_instance = selected.size() == 1 ? selected.front().site_instance : -1;
+    specs.push_back({"plan", "plan", {{"plan", config["plan"]}}, {{"site", "site"}, {"survey", "survey"}, {"segment", "segment"}}, {}});
+    specs.push_back({"fly", "fly", {{"fly", fly}, {"mask_instance", mask_instance}},
+                     {{"site", "site"}, {"survey", "survey"}, {"plan", "plan"}}, {}});
+    specs.push_back({"triage", "triage", {{"triage", config["triage"]}}, {{"capture", "fly"}}, {}});
+    nlohmann::json instances = nlohmann::json::array();
+    for (const auto& s : selected) instances.push_back(s.instance);
+    specs.push_back({"refine", "refine", {{"refine", config["refine"]}, {"instances", instances}},
+                     {{"site", "site"}, {"survey", "survey"}, {"capture", "fly"}, {"triage", "triage"}}, {}});
+    for (const auto& s : selected) AddSplat(config, s, "refine", &specs);
+    add_report(&result);
+    return result;
+  }
   for (const auto& s : selected) {
     const std::string n = std::to_string(s.instance.at("id").get<int>());
     nlohmann::json orbit = config["orbit"];

@@ -1,5 +1,7 @@
-// A batch: the stage graph a config describes (site → survey → segment → per instance:
-// capture → triage → refine → splat → report), run phase by phase through the engine.
+// A batch: the stage graph a config describes, run phase by phase through the engine.
+// site → survey → segment, then either plan → fly → triage → refine → splat per instance
+// (`fly`), or per instance capture (scripted orbit) → triage → refine → splat, or, for a
+// post-flight batch (`log`), triage → refine → splat per instance; then report.
 #pragma once
 
 #include <filesystem>

@@ -10,6 +10,8 @@
 #include "datasets/capture_log.h"
 #include "datasets/site.h"
 #include "datasets/site_generator.h"
+#include "flight/mission/fly.h"
+#include "flight/mission/plan_stage.h"
 #include "flight/perception/segment.h"
 #include "pipeline/batch.h"
 #include "pipeline/report.h"
@@ -114,6 +116,23 @@ nlohmann::json RunCaptureStage(const StageContext& ctx) {
   return summary;
 }
 
+nlohmann::json RunPlanStage(const StageContext& ctx) {
+  return PlanFromFiles(OptionsFrom<PlanOptions>(ctx, "plan"), DefaultPlanCamera(), SiteDir(ctx),
+                       ctx.inputs.at("segment") / "instances.json", ctx.inputs.at("survey") / "map.ply", ctx.out_dir);
+}
+
+nlohmann::json RunFlyStage(const StageContext& ctx) {
+  FlyOptions options = OptionsFrom<FlyOptions>(ctx, "fly");
+  options.map = (ctx.inputs.at("survey") / "map.ply").string();
+  options.capture.ground_truth = true;
+  options.quadrotor.seed = options.capture.seed + 1;  // as `mavis fly` seeds the gusts
+  const fs::path log = ctx.out_dir / "log";
+  nlohmann::json flight = RunFly(options, SiteDir(ctx), ctx.inputs.at("plan"), log);
+  const int mask_instance = ctx.params.value("mask_instance", -1);
+  if (mask_instance >= 0) WriteInstanceMasks(log, mask_instance);
+  return flight;
+}
+
 nlohmann::json RunTriageStage(const StageContext& ctx) {
   return RunTriage(OptionsFrom<TriageOptions>(ctx, "triage"), LogDir(ctx), ctx.out_dir);
 }
@@ -168,6 +187,8 @@ void CheckBatchOptions(const nlohmann::json& config) {
   check("segment", static_cast<SegmentOptions*>(nullptr));
   check("orbit", static_cast<OrbitOptions*>(nullptr));
   check("capture", static_cast<CaptureOptions*>(nullptr));
+  check("plan", static_cast<PlanOptions*>(nullptr));
+  check("fly", static_cast<FlyOptions*>(nullptr));
   check("triage", static_cast<TriageOptions*>(nullptr));
   check("refine", static_cast<RefineOptions*>(nullptr));
   // `downscale` is the batch's own splat key, passed to the data loader.
@@ -184,8 +205,10 @@ void RegisterBuiltinStages() {
   std::call_once(once, [] {
     RegisterStageType({"site", 1, RunSiteStage});
     RegisterStageType({"survey", 2, RunSurveyStage});
-    RegisterStageType({"segment", 1, RunSegmentStage});
+    RegisterStageType({"segment", 2, RunSegmentStage});
     RegisterStageType({"capture", 2, RunCaptureStage});
+    RegisterStageType({"plan", 1, RunPlanStage});
+    RegisterStageType({"fly", 1, RunFlyStage});
     RegisterStageType({"triage", 2, RunTriageStage});
     RegisterStageType({"refine", 1, RunRefineStage});
     RegisterStageType({"splat", 1, RunSplatStage});

@@ -64,6 +64,16 @@ TEST_F(BatchConfig, LogErrorsNameTheKey) {
             std::string::npos);
 }
 
+TEST_F(BatchConfig, FlyExcludesTheScriptedOrbit) {
+  EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"fly", nullptr}, {"orbit", {{"distance", 2.0}}}}, dir_); })
+                .find("not both"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"fly", nullptr}, {"capture", {{"fps", 2.0}}}}, dir_); })
+                .find("fly.capture"),
+            std::string::npos);
+  EXPECT_EQ(ErrorOf([&] { CheckBatchOptions(NormalizeBatchConfig(DemoConfig(), dir_)); }), "");
+}
+
 TEST_F(BatchConfig, OptionTyposStopTheBatchBeforeAnyWork) {
   const auto check = [&](const nlohmann::json& config) {
     return ErrorOf([&] { CheckBatchOptions(NormalizeBatchConfig(config, dir_)); });
@@ -73,6 +83,8 @@ TEST_F(BatchConfig, OptionTyposStopTheBatchBeforeAnyWork) {
             std::string::npos);
   EXPECT_EQ(check({{"splat", {{"iterations", 5}, {"downscale", 2}}}}), "");
   EXPECT_NE(check({{"orbit", {{"speed", -1.0}}}}).find("speed"), std::string::npos);
+  EXPECT_NE(check({{"fly", {{"capture", {{"fsp", 2.0}}}}}}).find("fly.capture: unknown option 'fsp'"), std::string::npos);
+  EXPECT_NE(check({{"plan", {{"scan", {{"gsd", 2.0}}}}}}).find("plan.scan: unknown option 'gsd'"), std::string::npos);
 }
 
 }  // namespace
