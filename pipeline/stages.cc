@@ -14,6 +14,7 @@
 #include "flight/mission/plan_stage.h"
 #include "flight/perception/segment.h"
 #include "pipeline/batch.h"
+#include "pipeline/options.h"
 #include "pipeline/report.h"
 #include "quality/triage.h"
 #include "recon/refine.h"
@@ -23,37 +24,6 @@
 namespace mavis {
 namespace {
 namespace fs = std::filesystem;
-
-// Throws naming the first key of `given` (at any depth) that `known` lacks: the option
-// structs read only the keys they know, so a misspelt option would be silently ignored.
-void CheckKnownKeys(const nlohmann::json& given, const nlohmann::json& known, const std::string& where) {
-  // An empty object is a map with user-chosen keys, not a struct.
-  if (!given.is_object() || !known.is_object() || known.empty()) return;
-  for (const auto& [key, value] : given.items()) {
-    if (!known.contains(key)) {
-      std::string names;
-      for (const auto& [k, v] : known.items()) names += (names.empty() ? "" : ", ") + k;
-      ThrowInput("{}: unknown option '{}' (known: {})", where, key, names);
-    }
-    CheckKnownKeys(value, known.at(key), where + "." + key);
-  }
-}
-
-// Options from their JSON (absent: defaults), unknown keys refused, then Check().
-template <typename T>
-T ParseOptions(const nlohmann::json* json, const std::string& where) {
-  T options;
-  try {
-    if (json != nullptr && !json->is_null()) {
-      CheckKnownKeys(*json, nlohmann::json(options), where);
-      options = json->get<T>();
-    }
-  } catch (const nlohmann::json::exception& e) {
-    ThrowInput("{}: {}", where, e.what());
-  }
-  options.Check();
-  return options;
-}
 
 template <typename T>
 T OptionsFrom(const StageContext& ctx, const std::string& key) {

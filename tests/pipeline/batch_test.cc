@@ -7,6 +7,8 @@
 #include <gtest/gtest.h>
 
 #include "core/error.h"
+#include "flight/mission/fly.h"
+#include "pipeline/options.h"
 
 namespace mavis {
 namespace {
@@ -72,6 +74,16 @@ TEST_F(BatchConfig, FlyExcludesTheScriptedOrbit) {
                 .find("fly.capture"),
             std::string::npos);
   EXPECT_EQ(ErrorOf([&] { CheckBatchOptions(NormalizeBatchConfig(DemoConfig(), dir_)); }), "");
+}
+
+TEST(StageOptions, PartialNestedOptionsKeepTheEnclosingDefaults) {
+  const nlohmann::json given = {{"capture", {{"fps", 1.0}}}, {"scan_speed", 0.4}};
+  const FlyOptions fly = ParseOptions<FlyOptions>(&given, "test");
+  EXPECT_DOUBLE_EQ(fly.capture.fps, 1.0);
+  EXPECT_DOUBLE_EQ(fly.scan_speed, 0.4);
+  EXPECT_FALSE(fly.capture.lidar);  // FlyOptions::DefaultCapture(), not CaptureOptions{}
+  EXPECT_EQ(fly.capture.width, FlyOptions::DefaultCapture().width);
+  EXPECT_EQ(fly.capture.subframes, FlyOptions::DefaultCapture().subframes);
 }
 
 TEST_F(BatchConfig, OptionTyposStopTheBatchBeforeAnyWork) {
