@@ -127,9 +127,11 @@ void Setup(CLI::App& app) {
   triage->add_option("--analysis-width", to->analysis_width, "Width frames are resized to for NIQE, 0 = as stored (default 640)");
   triage->add_option("--s-dis", to->s_dis, "Normalised-NIQE threshold S_dis (default 0.7)");
   triage->add_option("--relative-threshold", to->relative_threshold,
-                     "Drop below this detail ratio relative to neighbours, any direction (default 0.74)");
+                     "Drop below this relative sharpness (neighbours, perpendicular direction and flight median normalised), any direction (default 0.87)");
+  triage->add_option("--isotropy-veto", to->isotropy_veto,
+                     "Never drop for blur a frame whose own directional detail is at least this isotropic (default 0.9)");
   triage->add_option("--window", to->window, "Neighbouring frames on each side for the reference (default 7)");
-  triage->add_option("--reference-quantile", to->reference_quantile, "Quantile of the neighbours used as reference (default 0.75)");
+  triage->add_option("--reference-quantile", to->reference_quantile, "Quantile of the neighbours used as reference (default 0.5)");
   triage->add_option("--niqe-outlier-ratio", to->niqe_outlier_ratio,
                      "combined: also drop when NIQE > this x flight median and niqe_norm > S_dis (default 2)");
   triage->add_option("--fine-sigma", to->fine_sigma, "Gaussian before fine-scale gradients, px (default 0.7)");

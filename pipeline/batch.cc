@@ -96,6 +96,8 @@ nlohmann::json DemoConfig() {
           // The autonomous flight: exploration, then a spiral scan at 0.5 m/s with one 640 × 480
           // frame a second (the plan camera at half size): about three minutes of flight.
           {"fly", {{"capture", {{"fps", 1.0}}}}},
+          // Ten matching partners a frame (24 by default) keep the refine stage to a few minutes.
+          {"refine", {{"matching", {{"max_pairs_per_image", 10}}}}},
           {"splat", {{"iterations", 2000}, {"downscale", 2}, {"max_gaussians", 100000}}}};
 }
 

@@ -179,7 +179,7 @@ void RegisterBuiltinStages() {
     RegisterStageType({"capture", 2, RunCaptureStage});
     RegisterStageType({"plan", 1, RunPlanStage});
     RegisterStageType({"fly", 1, RunFlyStage});
-    RegisterStageType({"triage", 2, RunTriageStage});
+    RegisterStageType({"triage", 3, RunTriageStage});
     RegisterStageType({"refine", 1, RunRefineStage});
     RegisterStageType({"splat", 1, RunSplatStage});
     RegisterStageType({"report", 1, RunReportStage});

@@ -1,6 +1,7 @@
 #include "quality/triage.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -27,6 +28,8 @@ void TriageOptions::Check() const {
   MAVIS_CHECK_INPUT(s_dis >= 0 && s_dis <= 1, "TriageOptions.s_dis: {} is not in [0, 1]", s_dis);
   MAVIS_CHECK_INPUT(relative_threshold > 0 && relative_threshold <= 1,
                     "TriageOptions.relative_threshold: {} is not in (0, 1]", relative_threshold);
+  MAVIS_CHECK_INPUT(isotropy_veto > 0 && isotropy_veto <= 1.0001, "TriageOptions.isotropy_veto: {} is not in (0, 1]",
+                    isotropy_veto);
   MAVIS_CHECK_INPUT(window >= 1, "TriageOptions.window: {} must be at least 1", window);
   MAVIS_CHECK_INPUT(reference_quantile >= 0 && reference_quantile <= 1,
                     "TriageOptions.reference_quantile: {} is not in [0, 1]", reference_quantile);
@@ -87,6 +90,75 @@ std::vector<FrameQuality> DecideTriage(const std::vector<int>& ids, const std::v
     niqes.push_back(m.niqe);
   }
   const double median_niqe = Quantile(niqes, 0.5);
+  // Relative sharpness, in three normalisations (docs/quality.md, "Relative sharpness"):
+  // 1. per tile and direction, by the neighbours' reference_quantile (median) of the same;
+  // 2. by the same for the perpendicular direction, when that is below 1: a content change
+  //    between neighbours (a spiral scan turns 20 degrees a frame) lowers the detail in every
+  //    direction, motion blur only along the motion;
+  // 3. by the flight's median, so a flight whose content varies a lot from frame to frame
+  //    (all values spread low) is judged against its own typical frame.
+  // Per direction the worse half of the textured tiles is averaged (blur of half the frame counts nearly
+  // in full); the frame's value is the minimum over the directions.
+  std::vector<double> raw(n, 1.0), isotropy(n, 1.0);
+  std::vector<int> weakest(n, 0);
+  const int tiles = measures[0].sharpness.NumTiles();
+  // Worse-half mean of value(t) over the textured tiles `used`.
+  std::vector<int> used;
+  std::vector<double> v;
+  auto worse_half = [&](auto value) {
+    v.clear();
+    for (int t : used) v.push_back(value(t));
+    const std::size_t worse = (v.size() + 1) / 2;
+    std::partial_sort(v.begin(), v.begin() + worse, v.end());
+    return std::accumulate(v.begin(), v.begin() + worse, 0.0) / worse;
+  };
+  for (std::size_t i = 0; i < n; ++i) {
+    const DirectionalSharpness& s = measures[i].sharpness;
+    // Textureless tiles (a plain wall: fine energy at the noise level, coarse energy from a
+    // single edge) give ratios that say nothing about blur; leave out the tiles with less than
+    // kTexturedFraction of the frame's median tile fine energy.
+    constexpr double kTexturedFraction = 0.25;
+    std::vector<double> energy(tiles);
+    for (int t = 0; t < tiles; ++t) energy[t] = s.fine[t][0] + s.fine[t][1] + s.fine[t][2] + s.fine[t][3];
+    const double median_energy = Quantile(energy, 0.5);
+    used.clear();
+    for (int t = 0; t < tiles; ++t) {
+      if (energy[t] >= kTexturedFraction * median_energy) used.push_back(t);
+    }
+    // The frame's own anisotropy, needing no neighbour: per direction, the worse-half tile mean
+    // of its detail ratio over the perpendicular direction's; the minimum over the directions.
+    for (int d = 0; d < 4; ++d) {
+      isotropy[i] = std::min(isotropy[i], worse_half([&](int t) {
+        const double perp = s.Ratio(t, (d + 2) % 4);
+        return perp > 0 ? s.Ratio(t, d) / perp : 1.0;
+      }));
+    }
+    const std::size_t begin = i >= static_cast<std::size_t>(options.window) ? i - options.window : 0;
+    const std::size_t end = std::min(n, i + options.window + 1);
+    if (end - begin <= 1) continue;
+    std::vector<std::array<double, 4>> rel(tiles);
+    std::vector<double> nb;
+    for (int t : used) {
+      for (int d = 0; d < 4; ++d) {
+        nb.clear();
+        for (std::size_t j = begin; j < end; ++j) {
+          if (j != i) nb.push_back(measures[j].sharpness.Ratio(t, d));
+        }
+        const double ref = Quantile(nb, options.reference_quantile);
+        rel[t][d] = ref > 0 ? s.Ratio(t, d) / ref : 1.0;
+      }
+    }
+    double best = std::numeric_limits<double>::infinity();
+    for (int d = 0; d < 4; ++d) {
+      const double value = worse_half([&](int t) { return rel[t][d] / std::clamp(rel[t][(d + 2) % 4], 1e-9, 1.0); });
+      if (value < best) {
+        best = value;
+        weakest[i] = DirectionalSharpness::kDegrees[d];
+      }
+    }
+    raw[i] = best;
+  }
+  const double median_raw = Quantile(raw, 0.5);
   for (std::size_t i = 0; i < n; ++i) {
     FrameQuality& q = out[i];
     const FrameMeasures& m = measures[i];
@@ -94,35 +166,15 @@ std::vector<FrameQuality> DecideTriage(const std::vector<int>& ids, const std::v
     q.niqe = m.niqe;
     q.niqe_norm = hi > lo ? (m.niqe - lo) / (hi - lo) : 0.0;  // min-max over the flight, as the paper
     q.sharpness = m.sharpness.Rms();
-    // Reference per tile and direction: an upper quantile of the neighbours, robust to runs of
-    // blurred frames. The frame's value per direction is the mean of its ratios to it over the
-    // worse half of the tiles, so blur of half the frame counts nearly in full.
-    const std::size_t begin = i >= static_cast<std::size_t>(options.window) ? i - options.window : 0;
-    const std::size_t end = std::min(n, i + options.window + 1);
-    const int tiles = m.sharpness.NumTiles(), worse = (tiles + 1) / 2;
-    if (end - begin > 1) {
-      std::vector<double> nb, rel(tiles);
-      for (int d = 0; d < 4; ++d) {
-        for (int t = 0; t < tiles; ++t) {
-          nb.clear();
-          for (std::size_t j = begin; j < end; ++j) {
-            if (j != i) nb.push_back(measures[j].sharpness.Ratio(t, d));
-          }
-          const double ref = Quantile(nb, options.reference_quantile);
-          rel[t] = ref > 0 ? m.sharpness.Ratio(t, d) / ref : 1.0;
-        }
-        std::partial_sort(rel.begin(), rel.begin() + worse, rel.end());
-        const double value = std::accumulate(rel.begin(), rel.begin() + worse, 0.0) / worse;
-        if (value < q.relative_sharpness) {
-          q.relative_sharpness = value;
-          q.weakest_direction = DirectionalSharpness::kDegrees[d];
-        }
-      }
-    }
+    q.relative_sharpness = median_raw > 0 ? raw[i] / median_raw : 1.0;
+    q.weakest_direction = weakest[i];
+    q.isotropy = isotropy[i];
     if (options.policy == "niqe") {
       if (q.niqe_norm > options.s_dis) q.reason = fmt::format("niqe: normalised NIQE {:.3f} > s_dis {:.3f}", q.niqe_norm, options.s_dis);
     } else {
-      if (q.relative_sharpness < options.relative_threshold) {
+      // Motion blur is anisotropic: a frame whose own detail is nearly the same in every
+      // direction is not motion blurred, whatever its neighbours look like.
+      if (q.relative_sharpness < options.relative_threshold && q.isotropy < options.isotropy_veto) {
         q.reason = fmt::format("blur: relative sharpness {:.3f} < {:.3f} at {} deg", q.relative_sharpness,
                                options.relative_threshold, q.weakest_direction);
       } else if (options.policy == "combined" && q.niqe_norm > options.s_dis &&

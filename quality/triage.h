@@ -22,9 +22,15 @@ struct TriageOptions {
   std::string model;              // NIQE model file; empty = the built-in default model
   int analysis_width = 640;       // frames are resized to this width before NIQE (0 = as stored)
   double s_dis = 0.7;             // niqe policy: threshold on min-max normalised NIQE
-  double relative_threshold = 0.74;   // drop when detail ratio / neighbours' reference (worse-half tile mean) < this in any direction
+  // drop when the relative sharpness (detail ratio / neighbours' reference, over the same for the
+  // perpendicular direction, worse-half tile mean, over the flight's median) < this in any direction
+  double relative_threshold = 0.87;
+  // relative and combined: never drop for blur a frame whose own anisotropy (min over directions
+  // of the worse-half tile mean of its detail ratio over the perpendicular one's) is at least
+  // this; motion blur is anisotropic. 1 turns the veto off for all but perfectly isotropic frames.
+  double isotropy_veto = 0.9;
   int window = 7;                    // neighbours on each side forming the reference
-  double reference_quantile = 0.75;  // the reference is this quantile of the neighbours' energies
+  double reference_quantile = 0.5;   // the reference is this quantile of the neighbours' detail ratios
   double niqe_outlier_ratio = 2.0;   // combined: also drop when niqe_norm > s_dis and niqe > ratio × flight median
   double fine_sigma = 0.7;           // Gaussian (px) before the fine-scale energies, against sensor noise
   // Sharpness grid: relative sharpness is taken per tile and averaged over the worse half of
@@ -37,7 +43,7 @@ struct TriageOptions {
   void Check() const;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TriageOptions, policy, model, analysis_width, s_dis, relative_threshold,
-                                                window, reference_quantile, niqe_outlier_ratio, fine_sigma,
+                                                isotropy_veto, window, reference_quantile, niqe_outlier_ratio, fine_sigma,
                                                 tiles_x, tiles_y, blur_threshold_px, blur_band_px)
 
 // What is measured on one frame (independent of the other frames).
@@ -50,7 +56,8 @@ struct FrameQuality {
   int frame = 0;
   double niqe = 0, niqe_norm = 0;
   double sharpness = 0;           // RMS gradient, grey levels per px
-  double relative_sharpness = 1;  // min over directions of the worse-half tile mean of detail ratio / neighbours' reference
+  double relative_sharpness = 1;  // see relative_threshold; 1 is the flight's typical frame
+  double isotropy = 1;            // the frame's own anisotropy (see isotropy_veto), not in quality.csv
   int weakest_direction = 0;      // degrees, where relative_sharpness was found
   bool keep = true;
   std::string reason;             // empty when kept

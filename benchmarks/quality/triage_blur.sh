@@ -7,6 +7,8 @@
 # Writes the "triage_blur" entry of benchmarks/results/quality.json.
 #
 #   benchmarks/quality/triage_blur.sh [BUILD_DIR]        (default build)
+#   FLY_LOG=LOG benchmarks/quality/triage_blur.sh ...    also score a `mavis fly` capture log
+#                                                        (read in place; its "fly_log" row)
 #
 # Captures are cached in $CACHE (default /tmp/mavis_quality_blur), keyed by their parameters
 # (delete the cache after changing blur_flight.py); rendering takes ~1 frame/s on llvmpipe.
@@ -53,9 +55,16 @@ for f in "${FLIGHTS[@]}"; do
   fi
 done
 
-/usr/bin/python3 - "$CACHE" "$OUT" "${names[@]}" <<'PY'
+FLY_LOG=${FLY_LOG:-}
+if [[ -n "$FLY_LOG" ]]; then
+  for policy in combined relative niqe; do
+    "$MAVIS" --quiet triage --log "$FLY_LOG" --out "$CACHE/triage_fly_$policy" --policy "$policy" > /dev/null
+  done
+fi
+
+/usr/bin/python3 - "$CACHE" "$OUT" "$FLY_LOG" "${names[@]}" <<'PY'
 import csv, json, os, subprocess, sys
-cache, out, names = sys.argv[1], sys.argv[2], sys.argv[3:]
+cache, out, fly_log, names = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
 policies = ['combined', 'relative', 'niqe', 'niqe_live']
 KEYS = ('labelled_frames', 'blurred', 'true_drops', 'false_drops', 'missed')
 
@@ -99,6 +108,24 @@ entry = {'machine': {'cpu': model, 'cores': os.cpu_count()},
          'flights': flights, 'policies': summary,
          'command': 'benchmarks/quality/triage_blur.sh BUILD_DIR'}
 data = json.load(open(out)) if os.path.exists(out) else {'benchmark': 'quality'}
+if fly_log:
+    # A spiral scan (`mavis fly`): hardly any frame beyond the band, so the figure that matters
+    # is how many frames under 2.5 px are dropped.
+    blur = {r['id']: float(r['blur_px']) for r in csv.DictReader(open(os.path.join(fly_log, 'frames.csv')))}
+    fly = {'log': fly_log, 'frames': len(blur), 'blur_px_mean': sum(blur.values()) / len(blur),
+           'blur_px_max': max(blur.values()), 'below_2_5_px': sum(b < 2.5 for b in blur.values()),
+           'above_3_px': sum(b > 3 for b in blur.values()), 'above_3_5_px': sum(b > 3.5 for b in blur.values()),
+           'policies': {}}
+    for policy in ('combined', 'relative', 'niqe'):
+        rows = list(csv.DictReader(open(os.path.join(cache, f'triage_fly_{policy}', 'quality.csv'))))
+        fly['policies'][policy] = {
+            'kept': sum(r['keep'] == '1' for r in rows),
+            'dropped_below_2_5_px': sum(r['keep'] == '0' and blur[r['frame']] < 2.5 for r in rows),
+            'dropped_above_3_px': sum(r['keep'] == '0' and blur[r['frame']] > 3 for r in rows)}
+    entry['fly_log'] = fly
+    for policy, f in fly['policies'].items():
+        print(f"fly log {policy:9s}: kept {f['kept']} of {fly['frames']}, dropped {f['dropped_below_2_5_px']} of "
+              f"{fly['below_2_5_px']} under 2.5 px, {f['dropped_above_3_px']} of {fly['above_3_px']} over 3 px")
 data['triage_blur'] = entry
 tmp = out + '.tmp'
 json.dump(data, open(tmp, 'w'), indent=2)

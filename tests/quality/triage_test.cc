@@ -104,6 +104,59 @@ TEST(Triage, CatchesMotionBlurBetterThanNiqeAlone) {
   for (const FrameQuality& r : combined) EXPECT_EQ(r.keep, r.reason.empty()) << r.frame;
 }
 
+// A scan whose content changes completely from frame to frame (a spiral around a column turns
+// ~20 degrees a frame): every frame is a different scene, with a textureless "column" of varying
+// width and place, and a varying contrast. The neighbours say little about a frame's detail, so
+// sharp frames must still be kept, and frames blurred well beyond 3 px still dropped.
+TEST(Triage, KeepsSharpFramesWhenContentChangesBetweenNeighbours) {
+  constexpr int kN = 60, kW = 640, kH = 480;
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::vector<double> blur(kN), angle(kN), contrast(kN), column_x(kN), column_w(kN);
+  for (int i = 0; i < kN; ++i) {
+    blur[i] = u(rng) < 0.2 ? 6.0 + 6.0 * u(rng) : 2.0 * u(rng);
+    angle[i] = 180 * u(rng);
+    contrast[i] = 0.4 + 0.8 * u(rng);
+    column_w[i] = 80 + 240 * u(rng);
+    column_x[i] = (kW - column_w[i]) * u(rng);
+  }
+  std::vector<cv::Mat> frames(kN);
+  ParallelFor(kN, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      cv::Mat scene = SyntheticTexture(kW + 48, kH + 48, 900 + i), f;
+      scene.convertTo(f, CV_32FC3, contrast[i], 128 * (1 - contrast[i]));
+      f(cv::Rect(24 + static_cast<int>(column_x[i]), 0, static_cast<int>(column_w[i]), kH + 48)) = cv::Scalar(120, 120, 120);
+      f.convertTo(scene, CV_8UC3);
+      const cv::Mat blurred = MotionBlur(scene, blur[i], angle[i])(cv::Rect(24, 24, kW, kH));
+      cv::Mat noise(kH, kW, CV_32FC3);
+      cv::theRNG().state = 5000 + i;
+      cv::randn(noise, 0, 2.0);
+      blurred.convertTo(f, CV_32FC3);
+      f += noise;
+      f.convertTo(frames[i], CV_8UC3);
+    }
+  });
+  TriageOptions options;
+  options.policy = "relative";  // NIQE plays no part here; skip fitting a model
+  std::vector<FrameMeasures> measures(kN);
+  std::vector<int> ids(kN);
+  for (int i = 0; i < kN; ++i) {
+    measures[i].sharpness = MeasureSharpness(frames[i], options.fine_sigma, options.tiles_x, options.tiles_y);
+    ids[i] = i;
+  }
+  const std::vector<FrameQuality> r = DecideTriage(ids, measures, options);
+  int sharp = 0, sharp_dropped = 0, blurred = 0, blurred_dropped = 0;
+  for (int i = 0; i < kN; ++i) {
+    (blur[i] > 3 ? blurred : sharp) += 1;
+    (blur[i] > 3 ? blurred_dropped : sharp_dropped) += !r[i].keep;
+  }
+  std::printf("changing content: %d of %d sharp frames dropped, %d of %d blurred frames dropped\n", sharp_dropped,
+              sharp, blurred_dropped, blurred);
+  ASSERT_GT(blurred, 5);
+  EXPECT_LE(sharp_dropped, sharp / 20);  // at most 5 %
+  EXPECT_GE(blurred_dropped, blurred * 9 / 10);
+}
+
 // Frames within blur_band_px of the threshold are counted apart; the strict figures keep them.
 TEST(Triage, MetricsReportTheAmbiguousBandApart) {
   const std::vector<double> blur = {1.0, 2.8, 3.2, 8.0, 9.0, 1.5, std::nan("")};
@@ -151,6 +204,9 @@ TEST(Triage, OptionsAreChecked) {
   EXPECT_THROW(o.Check(), InputError);
   o = {};
   o.relative_threshold = 0;
+  EXPECT_THROW(o.Check(), InputError);
+  o = {};
+  o.isotropy_veto = 0;
   EXPECT_THROW(o.Check(), InputError);
   o = {};
   o.s_dis = 1.5;
