@@ -55,7 +55,8 @@ class SlurmExecutor : public Executor {
       if (!options_.partition.empty()) text += "#SBATCH --partition=" + options_.partition + "\n";
       // The global --threads goes before the subcommand: the job uses the CPUs it was given.
       text += "set -e\nexec " + ShellQuote(job.command.at(0)) + fmt::format(" --threads {}", options_.cpus_per_task);
-      for (std::size_t i = 1; i < job.command.size(); ++i) text += " " + ShellQuote(job.command[i]);
+      // Appended piecewise: `" " + temporary` trips GCC 12's false -Wrestrict warning.
+      for (std::size_t i = 1; i < job.command.size(); ++i) text.append(" ").append(ShellQuote(job.command[i]));
       text += "\n";
       WriteFileAtomic(script, text);
       std::string deps;
@@ -65,7 +66,7 @@ class SlurmExecutor : public Executor {
       }
       std::string command = "sbatch --parsable";
       if (!deps.empty()) command += " --dependency=afterok:" + deps + " --kill-on-invalid-dep=yes";
-      command += " " + ShellQuote(script.string());
+      command.append(" ").append(ShellQuote(script.string()));
       std::string id = Capture(command);
       id = id.substr(0, id.find_first_of(";\n"));
       MAVIS_CHECK_INPUT(!id.empty(), "sbatch gave no job id for stage {}", job.id);
