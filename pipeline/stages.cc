@@ -175,7 +175,7 @@ void RegisterBuiltinStages() {
   std::call_once(once, [] {
     RegisterStageType({"site", 1, RunSiteStage});
     RegisterStageType({"survey", 2, RunSurveyStage});
-    RegisterStageType({"segment", 2, RunSegmentStage});
+    RegisterStageType({"segment", 3, RunSegmentStage});
     RegisterStageType({"capture", 2, RunCaptureStage});
     RegisterStageType({"plan", 1, RunPlanStage});
     RegisterStageType({"fly", 1, RunFlyStage});

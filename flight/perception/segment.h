@@ -34,7 +34,7 @@ struct SegmentOptions {
   double wall_min_fill = 0.4;           // share of a wall's rectangle it covers (frames cover less)
   double wall_occluder_distance = 5.0;  // m, pieces of one face merge across a gap hidden by a wall this close
   int ransac_iterations = 200;          // per plane (samples are local, so good ones are common)
-  int ransac_sample = 20000;            // voxels a plane hypothesis is scored on
+  int ransac_sample = 12000;            // voxels a plane hypothesis is scored on
   int max_planes = 400;                 // upper bound of RANSAC rounds
   double cluster_tolerance = 0.2;       // m, Euclidean clustering distance
   int cluster_min_points = 20;          // voxels
