@@ -220,7 +220,7 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
   specs.push_back({"segment", "segment", {{"segment", config["segment"]}}, {{"survey", "survey"}}, {}});
   const auto phase1 = RunStages(specs, options, executor);
 
-  // Phase 2: per instance, capture → triage → refine → splat; they run in parallel.
+  // Phase 2: one flight over the selected instances (`fly`), else a scripted orbit per instance.
   const auto dir_of = [&](const std::string& id) {
     return std::find_if(phase1.begin(), phase1.end(), [&](const StageOutcome& o) { return o.id == id; })->dir;
   };
@@ -246,6 +246,7 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
     add_report(&result);
     return result;
   }
+  // Per instance capture → triage → refine → splat; the chains run in parallel.
   for (const auto& s : selected) {
     const std::string n = std::to_string(s.instance.at("id").get<int>());
     nlohmann::json orbit = config["orbit"];
