@@ -128,7 +128,6 @@ void SetupFly(CLI::App& app) {
     const std::vector<double> noise = ParseNumbers(o->pose_noise, 2, "--pose-noise");
     fly.capture.pose_noise_m = noise[0];
     fly.capture.pose_noise_deg = noise[1];
-    fly.quadrotor.seed = fly.capture.seed + 1;
     RunFly(fly, o->site, o->plan, o->out);
   });
 }

@@ -1,6 +1,7 @@
 #include "pipeline/batch.h"
 
 #include <cmath>
+#include <map>
 #include <set>
 
 #include <spdlog/spdlog.h>
@@ -8,6 +9,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "datasets/site.h"
+#include "flight/mission/plan_stage.h"
 
 namespace mavis {
 namespace {
@@ -53,29 +55,19 @@ std::vector<Selected> SelectLogInstances(const nlohmann::json& config, const fs:
   return out;
 }
 
-// Matches each detected instance to the nearest site instance of the same class: the
-// scripted orbit captures need the site's id (the autonomous flight would not).
+// Matches each detected instance to its site instance (MatchSiteInstance): the scripted orbit
+// flies around the site's id, and the simulator's instance masks are drawn with it.
 std::vector<Selected> SelectInstances(const nlohmann::json& config, const fs::path& segment_dir,
                                       const fs::path& site_dir) {
   const int max = config["instances"]["max"].get<int>();
-  std::vector<SiteInstance> truth;
-  const nlohmann::json site = ReadJson(site_dir / "site.json");
-  for (const auto& j : site.at("instances")) truth.push_back(InstanceFromJson(j, "site.json"));
+  const std::vector<SiteInstance> truth = ReadInstancesFile(site_dir / "site.json");
   std::vector<Selected> out;
   const nlohmann::json detected = ReadJson(segment_dir / "instances.json");
   for (const auto& j : detected.at("instances")) {
     const SiteInstance found = InstanceFromJson(j, "instances.json");
     const std::string cls = j.value("class", "");
     if (!WantedClass(config, cls)) continue;
-    const SiteInstance* best = nullptr;
-    double best_d = 1.0;  // metres
-    for (const auto& t : truth) {
-      const double d = (t.centre - found.centre).head<2>().norm();
-      if (t.label == found.label && d < best_d) {
-        best_d = d;
-        best = &t;
-      }
-    }
+    const SiteInstance* best = MatchSiteInstance(truth, found);
     if (best == nullptr) {
       spdlog::warn("detected {} {} at ({:.1f}, {:.1f}) matches no site instance; not captured", cls, found.id,
                    found.centre.x(), found.centre.y());
@@ -157,16 +149,24 @@ nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const fs::path
 
 namespace {
 
-// triage → refine → splat per instance on one capture log, for a post-flight batch.
-void AddReconstruction(const nlohmann::json& config, const std::vector<Selected>& selected, std::vector<StageSpec>* specs) {
-  const nlohmann::json& log = config["log"];
+// What a stage reads: other stages' outputs and user files.
+struct Inputs {
+  std::map<std::string, std::string> deps;
+  std::map<std::string, fs::path> files;
+};
+
+// triage<suffix> → refine<suffix> on one capture log (`log`: a "capture" stage or a "log"
+// file), refining the poses for `selected`, with the site and map in `occluders`.
+void AddTriageAndRefine(const nlohmann::json& config, const std::vector<Selected>& selected, const Inputs& log,
+                        const Inputs& occluders, const std::string& suffix, std::vector<StageSpec>* specs) {
   nlohmann::json instances = nlohmann::json::array();
   for (const auto& s : selected) instances.push_back(s.instance);
-  specs->push_back({"triage", "triage", {{"triage", config["triage"]}}, {}, {{"log", log["path"].get<std::string>()}}});
-  StageSpec refine{"refine", "refine", {{"refine", config["refine"]}, {"instances", instances}}, {{"triage", "triage"}},
-                   {{"log", log["path"].get<std::string>()}}};
-  for (const char* key : {"map", "site"})
-    if (log.contains(key)) refine.files[key] = log[key].get<std::string>();
+  specs->push_back({"triage" + suffix, "triage", {{"triage", config["triage"]}}, log.deps, log.files});
+  StageSpec refine{"refine" + suffix, "refine", {{"refine", config["refine"]}, {"instances", instances}}, log.deps,
+                   log.files};
+  refine.deps["triage"] = "triage" + suffix;
+  refine.deps.insert(occluders.deps.begin(), occluders.deps.end());
+  refine.files.insert(occluders.files.begin(), occluders.files.end());
   specs->push_back(refine);
 }
 
@@ -205,7 +205,11 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
     selected = SelectLogInstances(config, config["log"]["instances"].get<std::string>());
     MAVIS_CHECK_INPUT(!selected.empty(), "{}: no instance of the classes {} to model",
                       config["log"]["instances"].get<std::string>(), config["instances"]["classes"].dump());
-    AddReconstruction(config, selected, &specs);
+    const nlohmann::json& log = config["log"];
+    Inputs occluders;
+    for (const char* key : {"map", "site"})
+      if (log.contains(key)) occluders.files[key] = log[key].get<std::string>();
+    AddTriageAndRefine(config, selected, {{}, {{"log", log["path"].get<std::string>()}}}, occluders, "", &specs);
     for (const auto& s : selected) AddSplat(config, s, "refine", &specs);
     add_report(&result);
     return result;
@@ -221,6 +225,7 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
   const auto phase1 = RunStages(specs, options, executor);
 
   // Phase 2: one flight over the selected instances (`fly`), else a scripted orbit per instance.
+  const Inputs simulated{{{"site", "site"}, {"survey", "survey"}}, {}};  // the refine stage's occluders
   const auto dir_of = [&](const std::string& id) {
     return std::find_if(phase1.begin(), phase1.end(), [&](const StageOutcome& o) { return o.id == id; })->dir;
   };
@@ -237,11 +242,7 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
     specs.push_back({"plan", "plan", {{"plan", config["plan"]}}, {{"site", "site"}, {"survey", "survey"}, {"segment", "segment"}}, {}});
     specs.push_back({"fly", "fly", {{"fly", fly}, {"mask_instance", mask_instance}},
                      {{"site", "site"}, {"survey", "survey"}, {"plan", "plan"}}, {}});
-    specs.push_back({"triage", "triage", {{"triage", config["triage"]}}, {{"capture", "fly"}}, {}});
-    nlohmann::json instances = nlohmann::json::array();
-    for (const auto& s : selected) instances.push_back(s.instance);
-    specs.push_back({"refine", "refine", {{"refine", config["refine"]}, {"instances", instances}},
-                     {{"site", "site"}, {"survey", "survey"}, {"capture", "fly"}, {"triage", "triage"}}, {}});
+    AddTriageAndRefine(config, selected, {{{"capture", "fly"}}, {}}, simulated, "", &specs);
     for (const auto& s : selected) AddSplat(config, s, "refine", &specs);
     add_report(&result);
     return result;
@@ -252,12 +253,7 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
     nlohmann::json orbit = config["orbit"];
     orbit["instance"] = s.site_instance;
     specs.push_back({"capture/" + n, "capture", {{"orbit", orbit}, {"capture", config["capture"]}}, {{"site", "site"}}, {}});
-    specs.push_back({"triage/" + n, "triage", {{"triage", config["triage"]}}, {{"capture", "capture/" + n}}, {}});
-    specs.push_back({"refine/" + n,
-                     "refine",
-                     {{"refine", config["refine"]}, {"instances", {s.instance}}},
-                     {{"site", "site"}, {"survey", "survey"}, {"capture", "capture/" + n}, {"triage", "triage/" + n}},
-                     {}});
+    AddTriageAndRefine(config, {s}, {{{"capture", "capture/" + n}}, {}}, simulated, "/" + n, &specs);
     AddSplat(config, s, "refine/" + n, &specs);
   }
   add_report(&result);

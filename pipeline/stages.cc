@@ -95,7 +95,6 @@ nlohmann::json RunFlyStage(const StageContext& ctx) {
   FlyOptions options = OptionsFrom<FlyOptions>(ctx, "fly");
   options.map = (ctx.inputs.at("survey") / "map.ply").string();
   options.capture.ground_truth = true;
-  options.quadrotor.seed = options.capture.seed + 1;  // as `mavis fly` seeds the gusts
   const fs::path log = ctx.out_dir / "log";
   nlohmann::json flight = RunFly(options, SiteDir(ctx), ctx.inputs.at("plan"), log);
   const int mask_instance = ctx.params.value("mask_instance", -1);
@@ -178,7 +177,7 @@ void RegisterBuiltinStages() {
     RegisterStageType({"segment", 3, RunSegmentStage});
     RegisterStageType({"capture", 2, RunCaptureStage});
     RegisterStageType({"plan", 1, RunPlanStage});
-    RegisterStageType({"fly", 1, RunFlyStage});
+    RegisterStageType({"fly", 2, RunFlyStage});
     RegisterStageType({"triage", 3, RunTriageStage});
     RegisterStageType({"refine", 1, RunRefineStage});
     RegisterStageType({"splat", 1, RunSplatStage});

@@ -264,20 +264,6 @@ double Coverage(const SurfaceSamples& s, const Camera& camera, const std::vector
   return static_cast<double>(std::count(seen.begin(), seen.end(), 1)) / s.points.size();
 }
 
-// The site instance whose surface a planned instance stands for: same id and class, else the
-// nearest of the same class (plans from the segment stage carry their own ids).
-const SiteInstance* MatchSiteInstance(const Site& site, const SiteInstance& planned) {
-  const SiteInstance* best = nullptr;
-  double best_d = std::numeric_limits<double>::infinity();
-  for (const SiteInstance& i : site.instances) {
-    if (i.label != planned.label) continue;
-    if (i.id == planned.id) return &i;
-    const double d = (i.centre - planned.centre).norm();
-    if (d < best_d) best_d = d, best = &i;
-  }
-  return best_d < 1.0 ? best : nullptr;
-}
-
 nlohmann::json ErrorJson(const TrajectoryError& e) {
   return {{"ape_rmse", e.ape_rmse}, {"ape_max", e.ape_max}, {"rpe_rmse", e.rpe_rmse}, {"rpe_max", e.rpe_max}};
 }
@@ -307,9 +293,12 @@ void FlyOptions::Check() const {
   tracker.Check();
 }
 
-nlohmann::json RunFly(const FlyOptions& options, const fs::path& site_dir, const fs::path& plan_dir,
+nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const fs::path& plan_dir,
                       const fs::path& out_dir) {
-  options.Check();
+  given.Check();
+  // One seed for the whole flight: the gusts follow the capture's seed.
+  FlyOptions options = given;
+  options.quadrotor.seed = given.capture.seed + 1;
   const auto wall_start = std::chrono::steady_clock::now();
   const Site site = ReadSite(site_dir);
   const PlanFile plan = ReadPlanFile(plan_dir, site);
@@ -533,7 +522,7 @@ nlohmann::json RunFly(const FlyOptions& options, const fs::path& site_dir, const
     }
   double min_coverage = 1.0;
   for (std::size_t k = 0; k < scans.size(); ++k) {
-    const SiteInstance* truth = MatchSiteInstance(site, scans[k]->instance);
+    const SiteInstance* truth = MatchSiteInstance(site.instances, scans[k]->instance);
     if (!truth) continue;
     const SurfaceSamples samples = SampleInstanceSurface(site.mesh, *truth, options.coverage_density, 17 + truth->id);
     const double cov = Coverage(samples, log.camera, kept_poses, scans[k]->distance * (1.0 + options.gsd_tolerance),

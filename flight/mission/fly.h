@@ -36,7 +36,7 @@ struct FlyOptions {
   int lidar_ray_stride = 8;          // every n-th LiDAR return updates the task map
   ExplorationOptions exploration;
   TrajectoryOptions trajectory;      // max_velocity is replaced by transit_speed / scan_speed
-  QuadrotorParams quadrotor;
+  QuadrotorParams quadrotor;        // its seed is replaced by capture.seed + 1 (one seed a flight)
   TrackerOptions tracker;
   double record_rate = 100.0;        // Hz of the flown and reference body poses
   double body_radius = 0.2;          // contact when the true geometry is closer to the body centre

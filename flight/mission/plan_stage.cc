@@ -170,6 +170,17 @@ void WritePlan(const MissionPlan& plan, const Camera& camera, const PlanOptions&
   staging.Commit();
 }
 
+const SiteInstance* MatchSiteInstance(const std::vector<SiteInstance>& site_instances, const SiteInstance& detected,
+                                      double max_distance) {
+  const SiteInstance* best = nullptr;
+  double best_d = max_distance;
+  for (const SiteInstance& i : site_instances) {
+    const double d = (i.centre - detected.centre).head<2>().norm();
+    if (i.label == detected.label && d < best_d) best_d = d, best = &i;
+  }
+  return best;
+}
+
 std::vector<SiteInstance> ReadInstancesFile(const std::filesystem::path& file) {
   nlohmann::json j;
   try {

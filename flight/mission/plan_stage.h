@@ -68,6 +68,11 @@ MissionPlan PlanMission(const std::vector<SiteInstance>& instances, const Camera
 // else points sampled on the site mesh (100 /m²).
 LabelledCloud LoadPriorMap(const std::filesystem::path& site_dir, const std::filesystem::path& map_file);
 
+// The site instance a detected one stands for (the segment stage numbers its own): the nearest
+// of the same class whose centre lies within `max_distance` horizontally, else null.
+const SiteInstance* MatchSiteInstance(const std::vector<SiteInstance>& site_instances, const SiteInstance& detected,
+                                      double max_distance = 1.0);
+
 // The instances of an instances.json (segment's) or site.json; throws InputError naming the entry.
 std::vector<SiteInstance> ReadInstancesFile(const std::filesystem::path& file);
 
