@@ -176,8 +176,8 @@ void RegisterBuiltinStages() {
     RegisterStageType({"survey", 2, RunSurveyStage});
     RegisterStageType({"segment", 3, RunSegmentStage});
     RegisterStageType({"capture", 2, RunCaptureStage});
-    RegisterStageType({"plan", 1, RunPlanStage});
-    RegisterStageType({"fly", 2, RunFlyStage});
+    RegisterStageType({"plan", 2, RunPlanStage});
+    RegisterStageType({"fly", 3, RunFlyStage});
     RegisterStageType({"triage", 3, RunTriageStage});
     RegisterStageType({"refine", 1, RunRefineStage});
     RegisterStageType({"splat", 1, RunSplatStage});

@@ -16,6 +16,7 @@
 #include "core/fs.h"
 #include "core/log.h"
 #include "datasets/capture_log.h"
+#include "datasets/point_cloud.h"
 #include "datasets/site.h"
 #include "datasets/tum.h"
 #include "flight/control/flight_sim.h"
@@ -79,6 +80,8 @@ PlanFile ReadPlanFile(const fs::path& plan_dir, const Site& site) {
         s.instance = *it;
       }
       s.distance = o.at("D").get<double>();
+      if (o.contains("footprint"))
+        s.path.footprint = {o["footprint"].at(0).get<double>(), o["footprint"].at(1).get<double>()};
       const auto& transit = o.at("transit");
       if (!transit.empty()) {
         s.transit_start = Eigen::Vector3d(transit[0].at(0).get<double>(), transit[0].at(1).get<double>(),
@@ -228,10 +231,10 @@ SurfaceSamples SampleInstanceSurface(const SiteMesh& mesh, const SiteInstance& i
   return out;
 }
 
-// Share of the samples seen by at least one of the frames (cam poses) within `max_depth`.
-double Coverage(const SurfaceSamples& s, const Camera& camera, const std::vector<Rigid3d>& world_from_cams,
-                double max_depth, const SiteRaycaster& raycaster) {
-  if (s.points.empty()) return 0.0;
+// Per sample, 1 when at least one of the frames (cam poses) sees it within `max_depth`.
+std::vector<std::uint8_t> Coverage(const SurfaceSamples& s, const Camera& camera,
+                                   const std::vector<Rigid3d>& world_from_cams, double max_depth,
+                                   const SiteRaycaster& raycaster) {
   std::vector<std::uint8_t> seen(s.points.size(), 0);
   std::vector<Eigen::Vector3f> origins, directions;
   std::vector<float> distance, range;
@@ -261,7 +264,53 @@ double Coverage(const SurfaceSamples& s, const Camera& camera, const std::vector
     for (std::size_t k = 0; k < candidates.size(); ++k)
       if (distance[k] >= range[k] - 0.02f) seen[candidates[k]] = 1;
   }
-  return static_cast<double>(std::count(seen.begin(), seen.end(), 1)) / s.points.size();
+  return seen;
+}
+
+// Marks (in `observable`) the unseen samples that some camera could see at the target GSD: a
+// centre in free space of the world model within the safe band, at a horizontal distance
+// h ≤ max_depth in front of the sample (bearings within ±60° of its normal), the sample within
+// the vertical half field of view of the level camera (tan_half_fov_y) and unoccluded. The rest
+// is hidden by clutter (behind it, or under it below the band) from every place the drone may fly.
+void MarkObservable(const SurfaceSamples& s, const std::vector<std::uint8_t>& seen, const VoxelMap& world,
+                    double h_min, double h_max, double max_depth, double tan_half_fov_y,
+                    const SiteRaycaster& raycaster, std::vector<std::uint8_t>* observable) {
+  *observable = seen;
+  const double limit = 0.95 * tan_half_fov_y;  // a little inside the image edge
+  std::vector<Eigen::Vector3f> origins, directions;
+  std::vector<float> range, distance;
+  std::vector<std::uint32_t> face;
+  for (std::size_t i = 0; i < s.points.size(); ++i) {
+    if (seen[i]) continue;
+    const Eigen::Vector3d& p = s.points[i];
+    Eigen::Vector2d n2 = s.normals[i].head<2>();
+    if (n2.norm() < 1e-6) continue;
+    n2.normalize();
+    origins.clear(), directions.clear(), range.clear();
+    for (double h : {0.5, 0.8, 1.1, 1.4, 0.97 * max_depth})
+      for (int k = -4; k <= 4; ++k) {
+        const double a = k * M_PI / 12;
+        const Eigen::Vector2d d = Eigen::Rotation2Dd(a) * n2;
+        const double z_lo = std::max(h_min, p.z() - limit * h), z_hi = std::min(h_max, p.z() + limit * h);
+        for (double z = z_lo; z <= z_hi + 1e-9; z += 0.1) {
+          const Eigen::Vector3d c(p.x() + h * d.x(), p.y() + h * d.y(), z);
+          if (s.normals[i].dot(c - p) <= 0 || world.Blocked(c)) continue;
+          origins.push_back(c.cast<float>());
+          directions.push_back((p - c).normalized().cast<float>());
+          range.push_back(static_cast<float>((p - c).norm()));
+        }
+      }
+    if (origins.empty()) continue;
+    distance.resize(origins.size());
+    face.resize(origins.size());
+    raycaster.Intersect(origins.size(), origins.data(), directions.data(), 0.0f,
+                        std::numeric_limits<float>::infinity(), distance.data(), face.data());
+    for (std::size_t k = 0; k < origins.size(); ++k)
+      if (distance[k] >= range[k] - 0.02f) {
+        (*observable)[i] = 1;
+        break;
+      }
+  }
 }
 
 nlohmann::json ErrorJson(const TrajectoryError& e) {
@@ -282,6 +331,7 @@ void FlyOptions::Check() const {
   MAVIS_CHECK_INPUT(max_exploration_attempts >= 0, "fly: max_exploration_attempts must be >= 0, got {}",
                     max_exploration_attempts);
   MAVIS_CHECK_INPUT(lidar_ray_stride >= 1, "fly: lidar_ray_stride must be >= 1, got {}", lidar_ray_stride);
+  MAVIS_CHECK_INPUT(scan_lidar_period >= 0, "fly: scan_lidar_period must be >= 0, got {}", scan_lidar_period);
   MAVIS_CHECK_INPUT(record_rate > 0 && record_rate <= quadrotor.rate,
                     "fly: record_rate must be in (0, quadrotor rate {}], got {}", quadrotor.rate, record_rate);
   MAVIS_CHECK_INPUT(body_radius > 0, "fly: body_radius must be positive, got {}", body_radius);
@@ -357,21 +407,25 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   MissionSim sim(options, start, FacingYaw(first.instance, start));
   std::size_t lidar_frames_used = 0;
 
-  // LiDAR frames over the flown samples since `from` ray cast into the task map.
-  auto scan_lidar = [&](std::size_t from) {
+  // LiDAR frames over the flown samples since `from`, one every `period` seconds (at most the
+  // sensor's rate), ray cast into the task map.
+  auto scan_lidar = [&](std::size_t from, double period) {
     if (sim.times().size() < from + 2) return;
     std::vector<double> t(sim.times().begin() + from, sim.times().end());
     std::vector<Rigid3d> poses;
     for (std::size_t i = from; i < sim.flown().size(); ++i) poses.push_back(sim.flown()[i] * body_from_lidar);
     const Trajectory world_from_lidar(std::move(t), std::move(poses));
-    const double period = 1.0 / lidar_options.frame_rate;
+    const double frame_period = 1.0 / lidar_options.frame_rate;
+    period = std::max(period, frame_period);
     std::vector<Eigen::Vector3d> returns;
-    for (double t0 = world_from_lidar.start_time(); t0 + period <= world_from_lidar.end_time() + 1e-9; t0 += period) {
+    for (double t0 = world_from_lidar.start_time(); t0 + frame_period <= world_from_lidar.end_time() + 1e-9;
+         t0 += period) {
       const LidarFrame frame = lidar.Scan(world_from_lidar, t0);
       returns.clear();
       for (std::size_t i = 0; i < frame.size(); i += options.lidar_ray_stride)
         returns.push_back(world_from_lidar.Sample(frame.times[i]) * frame.points[i].cast<double>());
-      UpdateTaskMap(&task_map, world_from_lidar.Sample(t0 + period / 2).translation, returns, options.exploration);
+      UpdateTaskMap(&task_map, world_from_lidar.Sample(t0 + frame_period / 2).translation, returns,
+                    options.exploration);
       ++lidar_frames_used;
     }
   };
@@ -387,7 +441,7 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
     if (!ok) return false;
     const std::size_t from = sim.times().size();
     sim.Fly(spline, [&face](const Eigen::Vector3d& p) { return FacingYaw(face, p); });
-    if (map_it) scan_lidar(from);
+    if (map_it) scan_lidar(from, 0.0);
     return true;
   };
 
@@ -398,12 +452,27 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   for (const PlannedScan* planned : scans) {
     const SiteInstance& inst = planned->instance;
     nlohmann::json ij = {{"id", inst.id}, {"class", LabelName(inst.label)}, {"D", planned->distance}};
-    // Exploration (Alg. 2): fly the goals until the neighbourhood is known well enough.
+    // Check&Replan against the world model, then the transit to the scan entry (mapped).
+    ScanPath path = planned->path;
+    const std::size_t planned_waypoints = path.waypoints.size();
+    int moved = 0, dropped = 0;
+    const bool replan_ok = CheckAndReplan(world, &path, &astar, {}, &moved, &dropped);
+    ij["check_and_replan"] = {{"ok", replan_ok}, {"waypoints_planned", planned_waypoints},
+                              {"waypoints", path.waypoints.size()}, {"moved", moved}, {"dropped", dropped}};
+    if (path.waypoints.empty() || !go_to(path.waypoints.front().position, inst, true)) {
+      ij["scanned"] = false;
+      spdlog::warn("fly: instance {}: no way to its scan path, skipped", inst.id);
+      instances_json.push_back(ij);
+      progress.Add();
+      continue;
+    }
+    // Exploration (Alg. 2) on arrival: α of the instance's neighbourhood in the task map; while
+    // α < τ, fly the attempt's goals (a new height each attempt), then back to the entry.
     const Eigen::AlignedBox3d region =
         ExplorationRegion(inst, planned->distance, plan.h_min, plan.h_max, options.exploration);
     double alpha = ExplorationRate(task_map, region);
-    const double alpha_before = alpha;
-    int attempts = 0;
+    const double alpha_on_arrival = alpha;
+    int attempts = 0, goals_flown = 0, goals_skipped = 0;
     while (options.explore && alpha < options.exploration.tau && attempts < options.max_exploration_attempts) {
       std::vector<Eigen::Vector3d> goals =
           ExplorationGoals(inst, planned->distance, plan.h_min, plan.h_max, attempts, options.exploration);
@@ -415,26 +484,26 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
         });
         const Eigen::Vector3d goal = *it;
         goals.erase(it);
-        if (world.Blocked(goal)) continue;
-        go_to(goal, inst, true);
+        if (world.Blocked(goal) || !go_to(goal, inst, true)) {
+          ++goals_skipped;
+          continue;
+        }
+        ++goals_flown;
         alpha = ExplorationRate(task_map, region);
       }
     }
-    ij["exploration"] = {{"alpha_before", alpha_before}, {"alpha", alpha}, {"attempts", attempts}};
-    // Check&Replan against the world model, then the transit to the entry and the scan.
-    ScanPath path = planned->path;
-    const std::size_t planned_waypoints = path.waypoints.size();
-    const bool replan_ok = CheckAndReplan(world, &path, &astar);
-    ij["check_and_replan"] = {{"ok", replan_ok}, {"waypoints_planned", planned_waypoints},
-                              {"waypoints", path.waypoints.size()}};
-    if (path.waypoints.empty() || !go_to(path.waypoints.front().position, inst, true)) {
+    ij["exploration"] = {{"alpha_on_arrival", alpha_on_arrival}, {"alpha", alpha},
+                         {"explored", attempts > 0},         {"attempts", attempts},
+                         {"goals_flown", goals_flown},       {"goals_skipped", goals_skipped}};
+    if (!go_to(path.waypoints.front().position, inst, true)) {
       ij["scanned"] = false;
-      spdlog::warn("fly: instance {}: no way to its scan path, skipped", inst.id);
+      spdlog::warn("fly: instance {}: no way back to its scan path after exploring, skipped", inst.id);
       instances_json.push_back(ij);
       progress.Add();
       continue;
     }
     const double scan_begin = sim.time();
+    const std::size_t scan_first_sample = sim.times().size();
     std::vector<Eigen::Vector3d> waypoints;
     for (std::size_t i = 1; i < path.waypoints.size(); ++i) waypoints.push_back(path.waypoints[i].position);
     auto facing = [&inst](const Eigen::Vector3d& p) { return FacingYaw(inst, p); };
@@ -453,6 +522,7 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
       else ++legs_failed;
     }
     const double scan_end = sim.time();
+    scan_lidar(scan_first_sample, options.scan_lidar_period);
     windows.push_back({scan_begin, scan_end, inst.id});
     scan_spans.emplace_back(scan_begin, scan_end);
     ij["scanned"] = true;
@@ -520,19 +590,41 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
       kept_poses.push_back(f.world_from_cam_gt.value_or(f.world_from_cam));
       ++kept;
     }
-  double min_coverage = 1.0;
+  double min_coverage = 1.0, min_coverage_observable = 1.0;
+  // The samples no kept frame saw: coverage_missed.ply (observable) and coverage_hidden.ply.
+  LabelledCloud missed, hidden;
   for (std::size_t k = 0; k < scans.size(); ++k) {
     const SiteInstance* truth = MatchSiteInstance(site.instances, scans[k]->instance);
     if (!truth) continue;
     const SurfaceSamples samples = SampleInstanceSurface(site.mesh, *truth, options.coverage_density, 17 + truth->id);
-    const double cov = Coverage(samples, log.camera, kept_poses, scans[k]->distance * (1.0 + options.gsd_tolerance),
-                                lidar.raycaster());
+    const std::vector<std::uint8_t> seen = Coverage(
+        samples, log.camera, kept_poses, scans[k]->distance * (1.0 + options.gsd_tolerance), lidar.raycaster());
+    std::vector<std::uint8_t> observable;
+    MarkObservable(samples, seen, world, plan.h_min, plan.h_max, scans[k]->distance * (1.0 + options.gsd_tolerance),
+                   log.camera.cy() / log.camera.fy(), lidar.raycaster(), &observable);
+    const auto n_seen = std::count(seen.begin(), seen.end(), 1);
+    const auto n_observable = std::count(observable.begin(), observable.end(), 1);
+    const double cov = seen.empty() ? 0.0 : static_cast<double>(n_seen) / seen.size();
+    for (std::size_t i = 0; i < seen.size(); ++i)
+      if (!seen[i]) {
+        LabelledCloud& cloud = observable[i] ? missed : hidden;
+        cloud.points.push_back(samples.points[i].cast<float>());
+        cloud.label.push_back(static_cast<std::uint8_t>(truth->label));
+        cloud.instance.push_back(truth->id);
+      }
+    instances_json[k]["observable"] = seen.empty() ? 0.0 : static_cast<double>(n_observable) / seen.size();
+    instances_json[k]["coverage_observable"] = n_observable ? static_cast<double>(n_seen) / n_observable : 0.0;
+    min_coverage_observable =
+        std::min(min_coverage_observable, instances_json[k]["coverage_observable"].get<double>());
     instances_json[k]["coverage"] = cov;
     instances_json[k]["coverage_samples"] = samples.points.size();
     instances_json[k]["frames"] = std::count_if(log.frames.begin(), log.frames.end(),
                                                 [&](const CaptureFrame& f) { return f.instance == scans[k]->instance.id; });
     min_coverage = std::min(min_coverage, cov);
   }
+
+  WriteCloud(out_dir / "coverage_missed.ply", missed);
+  WriteCloud(out_dir / "coverage_hidden.ply", hidden);
 
   nlohmann::json j;
   j["version"] = 1;
@@ -551,7 +643,10 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
                       {"task_map_voxels", task_map.size()}};
   j["capture"] = summary.ToJson();
   j["capture"]["kept_frames"] = kept;
-  j["coverage"] = {{"min", min_coverage}, {"gsd_tolerance", options.gsd_tolerance}, {"max_blur_px", options.max_blur_px},
+  j["coverage"] = {{"min", min_coverage},
+                   {"min_observable", min_coverage_observable},
+                   {"gsd_tolerance", options.gsd_tolerance},
+                   {"max_blur_px", options.max_blur_px},
                    {"density", options.coverage_density}};
   j["instances"] = instances_json;
   j["wall_seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();

@@ -1,5 +1,5 @@
-// The `fly` stage: the closed-loop mission over a plan. Per instance, exploration with the
-// simulated LiDAR until α ≥ τ, Check&Replan of the scan path, then the scan, all planned by the
+// The `fly` stage: the closed-loop mission over a plan. Per instance, Check&Replan of the scan
+// path, the transit to it, exploration with the simulated LiDAR until α ≥ τ, then the scan, all planned by the
 // trajectory optimiser and flown by the tracker on the quadrotor model; the flight becomes a
 // capture log (frames only during scans) with the reference, tracking, collision and coverage figures.
 #pragma once
@@ -34,6 +34,9 @@ struct FlyOptions {
   bool explore = true;               // fly exploration goals until α ≥ τ before each scan
   int max_exploration_attempts = 3;
   int lidar_ray_stride = 8;          // every n-th LiDAR return updates the task map
+  // During scans one LiDAR frame every this many seconds updates the task map (transits and
+  // exploration use every frame; 0: every frame).
+  double scan_lidar_period = 1.0;
   ExplorationOptions exploration;
   TrajectoryOptions trajectory;      // max_velocity is replaced by transit_speed / scan_speed
   QuadrotorParams quadrotor;        // its seed is replaced by capture.seed + 1 (one seed a flight)
@@ -63,7 +66,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ExplorationOptions, tau, margin,
                                                 height_fractions)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(FlyOptions, capture, camera_scale, instances, classes, max_instances,
                                                 transit_speed, scan_speed, max_yaw_rate, inflation, explore,
-                                                max_exploration_attempts, lidar_ray_stride, exploration, record_rate,
+                                                max_exploration_attempts, lidar_ray_stride, scan_lidar_period,
+                                                exploration, record_rate,
                                                 body_radius, coverage_density, gsd_tolerance, max_blur_px)
 
 // Flies the plan at `plan_dir` (plan.json, paths/<id>.tum) in the site at `site_dir` and writes

@@ -76,7 +76,7 @@ MissionPlan PlanMission(const std::vector<SiteInstance>& instances, const Camera
       if (from.norm() > 1e-6)
         p.path = ColumnSpiral(p.instance, camera, plan.h_min, plan.h_max, options.scan, std::atan2(from.y(), from.x()));
     }
-    if (world.size() > 0) CheckAndReplan(world, &p.path, &astar);
+    if (world.size() > 0) CheckAndReplan(world, &p.path, &astar, {}, &p.replan_moved, &p.replan_dropped);
     if (p.path.waypoints.empty()) continue;
     const Eigen::Vector3d entry = p.path.waypoints.front().position;
     p.transit = {at, entry};
@@ -143,6 +143,7 @@ nlohmann::json PlanToJson(const MissionPlan& plan, const Camera& camera, const P
                      {"scan_length", p.path.Length()},
                      {"transit_length", p.transit_length},
                      {"transit_found", p.transit_found},
+                     {"check_and_replan", {{"moved", p.replan_moved}, {"dropped", p.replan_dropped}}},
                      {"transit", transit},
                      {"instance", InstanceToJson(p.instance)}});
   }

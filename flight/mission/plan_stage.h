@@ -30,7 +30,7 @@ struct PlanOptions {
 
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ScanPathOptions, gsd_mm_per_px, shooting_distance, min_distance,
                                                 max_distance, overlap_turns, overlap_strips, ground_margin, roof_margin,
-                                                min_waypoints_per_turn, level_ends)
+                                                min_waypoints_per_turn, level_ends, edge_stretch, edge_margin)
 // A batch config's plan options (a start point is a command-line option only).
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PlanOptions, scan, resolution, inflation, transit_speed, scan_speed)
 
@@ -44,6 +44,7 @@ struct InstancePlan {
   std::vector<Eigen::Vector3d> transit;  // from the previous exit (or start) to this path's entry
   double transit_length = 0.0;
   bool transit_found = true;
+  int replan_moved = 0, replan_dropped = 0;  // blocked waypoints Check&Replan moved / dropped
 };
 
 struct MissionPlan {

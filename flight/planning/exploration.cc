@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "core/error.h"
 
@@ -16,6 +17,47 @@ Eigen::Vector3d HorizontalNormal(const SiteInstance& wall) {
   Eigen::Vector3d n(wall.normal.x(), wall.normal.y(), 0.0);
   MAVIS_CHECK_INPUT(n.norm() > 1e-6, "exploration: wall {} has no horizontal normal", wall.id);
   return n.normalized();
+}
+
+// The free candidate nearest to a blocked waypoint (see ReplanOptions), false when none is.
+bool RelocateWaypoint(const VoxelMap& map, const ScanPath& path, double z_lo, double z_hi,
+                      const ReplanOptions& o, ScanWaypoint* w) {
+  const double d = path.distance;
+  if (d <= 0) return false;
+  const Eigen::Vector3d view(std::cos(w->yaw), std::sin(w->yaw), 0.0), side(-view.y(), view.x(), 0.0);
+  const double sw = o.max_shift * path.footprint.width, sh = o.max_shift * path.footprint.height;
+  const int nw = static_cast<int>(sw / o.step), nh = static_cast<int>(sh / o.step);
+  const int nf = static_cast<int>(o.max_farther * d / o.step), nc = static_cast<int>(o.max_closer * d / o.step);
+  double best_cost = std::numeric_limits<double>::infinity();
+  Eigen::Vector3d best = w->position;
+  for (int a = -nf; a <= nc; ++a)
+    for (int b = -nw; b <= nw; ++b)
+      for (int c = -nh; c <= nh; ++c) {
+        // Normalised offsets: a shift by the whole allowance costs 1 in every direction.
+        const double ca = static_cast<double>(a) / std::max(a < 0 ? nf : nc, 1);
+        const double cb = static_cast<double>(b) / std::max(nw, 1), cc = static_cast<double>(c) / std::max(nh, 1);
+        const double cost = ca * ca + cb * cb + cc * cc;
+        if (cost >= best_cost) continue;
+        const Eigen::Vector3d p = w->position + o.step * (a * view + b * side + c * Eigen::Vector3d::UnitZ());
+        if (p.z() < z_lo - 1e-9 || p.z() > z_hi + 1e-9 || map.Blocked(p)) continue;
+        // One voxel of clearance, so legs between moved neighbours do not graze the inflation.
+        bool roomy = true;
+        for (int axis = 0; axis < 3 && roomy; ++axis)
+          for (double sign : {-1.0, 1.0})
+            roomy = roomy && !map.Blocked(Eigen::Vector3d(p + sign * map.resolution() * Eigen::Vector3d::Unit(axis)));
+        if (!roomy) continue;
+        // The view must not start into clutter: no occupied voxel on the first half of the axis.
+        const double reach = 0.5 * (d - o.step * a);
+        bool clear = true;
+        for (double t = map.resolution(); t < reach && clear; t += 0.5 * map.resolution())
+          clear = map.Get(Eigen::Vector3d(p + t * view)) != VoxelState::kOccupied;
+        if (!clear) continue;
+        best_cost = cost;
+        best = p;
+      }
+  if (!std::isfinite(best_cost)) return false;
+  w->position = best;
+  return true;
 }
 
 }  // namespace
@@ -91,10 +133,36 @@ void UpdateTaskMap(VoxelMap* task_map, const Eigen::Vector3d& origin, const std:
   }
 }
 
-bool CheckAndReplan(const VoxelMap& map, ScanPath* path, AStar* astar) {
+void ReplanOptions::Check() const {
+  MAVIS_CHECK_INPUT(max_shift >= 0 && max_shift <= 1, "check&replan: max_shift must be in [0, 1], got {}", max_shift);
+  MAVIS_CHECK_INPUT(max_farther >= 0 && max_closer >= 0 && max_closer < 1,
+                    "check&replan: need max_farther >= 0 and 0 <= max_closer < 1, got {} and {}", max_farther,
+                    max_closer);
+  MAVIS_CHECK_INPUT(step > 0, "check&replan: step must be positive, got {}", step);
+}
+
+bool CheckAndReplan(const VoxelMap& map, ScanPath* path, AStar* astar, const ReplanOptions& options, int* moved,
+                    int* dropped) {
+  options.Check();
+  double z_lo = std::numeric_limits<double>::infinity(), z_hi = -z_lo;
+  for (const ScanWaypoint& w : path->waypoints) {
+    z_lo = std::min(z_lo, w.position.z());
+    z_hi = std::max(z_hi, w.position.z());
+  }
+  int n_moved = 0, n_dropped = 0;
   std::vector<ScanWaypoint> kept;
-  for (const ScanWaypoint& w : path->waypoints)
-    if (!map.Blocked(w.position)) kept.push_back(w);
+  for (ScanWaypoint w : path->waypoints) {
+    if (!map.Blocked(w.position)) {
+      kept.push_back(w);
+    } else if (RelocateWaypoint(map, *path, z_lo, z_hi, options, &w)) {
+      kept.push_back(w);
+      ++n_moved;
+    } else {
+      ++n_dropped;
+    }
+  }
+  if (moved) *moved = n_moved;
+  if (dropped) *dropped = n_dropped;
   if (kept.empty()) {
     path->waypoints.clear();
     return false;

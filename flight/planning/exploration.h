@@ -42,9 +42,23 @@ std::vector<Eigen::Vector3d> ExplorationGoals(const SiteInstance& instance, doub
 void UpdateTaskMap(VoxelMap* task_map, const Eigen::Vector3d& origin, const std::vector<Eigen::Vector3d>& returns,
                    const ExplorationOptions& options);
 
-// Check&Replan: waypoints in blocked voxels are dropped and blocked legs between consecutive
+// How far Check&Replan may move a blocked scan waypoint, in its own view frame (yaw kept):
+// sideways and up/down by up to max_shift of the path's footprint, along the view axis from
+// max_farther·D back to max_closer·D forward. Vertical moves stay within the path's z range.
+struct ReplanOptions {
+  double max_shift = 0.35;   // share of FOV_w / FOV_h (neighbours overlap by 0.3 of it)
+  double max_farther = 0.2;  // share of D (the fly stage counts depths up to 1.25·D at target GSD)
+  double max_closer = 0.4;   // share of D (closer only makes the GSD finer)
+  double step = 0.1;         // candidate spacing, metres
+  void Check() const;
+};
+
+// Check&Replan: a waypoint in a blocked voxel moves to the nearest free candidate (offsets
+// normalised by footprint and D) from which the view axis is clear of occupied voxels for
+// half the distance; when none is free it is dropped. Blocked legs between consecutive
 // waypoints are replaced by A* detours (line-of-sight shortcut, yaw held from the leg's start).
-// Returns false when some leg has no detour.
-bool CheckAndReplan(const VoxelMap& map, ScanPath* path, AStar* astar);
+// `moved`/`dropped` (optional) count the waypoints. Returns false when some leg has no detour.
+bool CheckAndReplan(const VoxelMap& map, ScanPath* path, AStar* astar, const ReplanOptions& options = {},
+                    int* moved = nullptr, int* dropped = nullptr);
 
 }  // namespace mavis

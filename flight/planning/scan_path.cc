@@ -21,6 +21,9 @@ void ScanPathOptions::Check() const {
   MAVIS_CHECK_INPUT(overlap_strips >= 0 && overlap_strips < 0.9,
                     "scan path: overlap_strips must be in [0, 0.9), got {}", overlap_strips);
   MAVIS_CHECK_INPUT(ground_margin >= 0 && roof_margin >= 0, "scan path: ground_margin and roof_margin must be >= 0");
+  MAVIS_CHECK_INPUT(edge_stretch >= 0 && edge_stretch <= 1, "scan path: edge_stretch must be in [0, 1], got {}",
+                    edge_stretch);
+  MAVIS_CHECK_INPUT(edge_margin >= 0, "scan path: edge_margin must be >= 0, got {}", edge_margin);
   MAVIS_CHECK_INPUT(min_waypoints_per_turn >= 3, "scan path: min_waypoints_per_turn must be >= 3, got {}",
                     min_waypoints_per_turn);
 }
@@ -183,7 +186,6 @@ ScanPath WallCoverage(const SiteInstance& wall, const std::vector<Eigen::Vector3
     front = std::max(front, n.dot(p));
     projected.emplace_back(static_cast<float>(u.dot(p)), static_cast<float>(p.z()));
   }
-  const double plane = front + path.distance;
   const cv::RotatedRect rect = cv::minAreaRect(projected);
   cv::Point2f pts[4];
   rect.points(pts);
@@ -211,6 +213,10 @@ ScanPath WallCoverage(const SiteInstance& wall, const std::vector<Eigen::Vector3
   const int cols = static_cast<int>(hs.size()), rows = static_cast<int>(vs.size());
   std::vector<std::vector<bool>> free_cells(rows, std::vector<bool>(cols, false));
   std::vector<Eigen::Vector2d> cell_st(rows * cols);
+  std::vector<double> cell_distance(rows * cols, path.distance);
+  const double z_bottom = std::min({pts[0].y, pts[1].y, pts[2].y, pts[3].y});
+  const double z_top = std::max({pts[0].y, pts[1].y, pts[2].y, pts[3].y});
+  const double half_w = 0.5 * path.footprint.width, half_h = 0.5 * path.footprint.height;
   // Cells above or below the band move to its edge (a row just outside it would otherwise be
   // lost with the strip it sees); cells that land where a row already flies are obstacles.
   for (int r = 0; r < rows; ++r)
@@ -221,13 +227,23 @@ ScanPath WallCoverage(const SiteInstance& wall, const std::vector<Eigen::Vector3
       st.y() = z;
       cell_st[r * cols + c] = st;
       free_cells[r][c] = !duplicate;
+      // Edge cells: the footprint (growing with the distance) must reach the border it is next to.
+      double reach_w = 0.0, reach_h = 0.0;
+      if (c == 0) reach_w = hs[c] + options.edge_margin;
+      if (c == cols - 1) reach_w = std::max(reach_w, len_h - hs[c] + options.edge_margin);
+      if (r == 0) reach_h = z - z_bottom + options.edge_margin;
+      if (r == rows - 1) reach_h = std::max(reach_h, z_top - z + options.edge_margin);
+      const double need =
+          path.distance * std::max(half_w > 0 ? reach_w / half_w : 0.0, half_h > 0 ? reach_h / half_h : 0.0);
+      cell_distance[r * cols + c] = std::clamp(need, path.distance, path.distance * (1.0 + options.edge_stretch));
     }
   path.turns = rows;
   path.per_turn = cols;
   for (const Eigen::Vector2i& cell : CoverageGridPath(free_cells, Eigen::Vector2i(0, 0))) {
     const Eigen::Vector2d st = cell_st[cell.x() * cols + cell.y()];
     ScanWaypoint w;
-    w.position = st.x() * u + st.y() * Eigen::Vector3d::UnitZ() + plane * n;
+    const double distance = cell_distance[cell.x() * cols + cell.y()];
+    w.position = st.x() * u + st.y() * Eigen::Vector3d::UnitZ() + (front + distance) * n;
     w.yaw = std::atan2(-n.y(), -n.x());
     path.waypoints.push_back(w);
   }

@@ -26,6 +26,11 @@ struct ScanPathOptions {
   // Columns: a level turn at h_min and one at h_max (two turns more). The paper's pure spiral sees
   // the far side of its first turn only from above h_min, the near side of its last from below h_max.
   bool level_ends = true;
+  // Walls: the cells of the first and last rows and columns fly up to D·(1 + edge_stretch) from the
+  // face so their footprint reaches the wall's bottom, top and ends by edge_margin (a row clamped to
+  // the safe band at D would leave the bottom and top strips unseen: 0.08 m each on a 4 m wall).
+  double edge_stretch = 0.2;
+  double edge_margin = 0.05;  // metres
   void Check() const;
 };
 
@@ -68,9 +73,9 @@ std::vector<Eigen::Vector2i> CoverageGridPath(const std::vector<std::vector<bool
 // Walls: the wall points are projected onto the plane at distance D along `wall.normal`
 // (pointing to the free side), cv::minAreaRect bounds the projection, cells of one footprint
 // (with overlap) tile the rectangle, cells outside [h_min, h_max] move to the band's edge (obstacles
-// where a row already flies), and the
-// coverage path over the cells becomes the waypoints (camera facing −normal). `points` may be
-// empty: the instance's rectangle (centre, size, yaw) is used instead.
+// where a row already flies), edge cells move back (edge_stretch) until they see the rectangle's
+// border, and the coverage path over the cells becomes the waypoints (camera facing −normal).
+// `points` may be empty: the instance's rectangle (centre, size, yaw) is used instead.
 ScanPath WallCoverage(const SiteInstance& wall, const std::vector<Eigen::Vector3d>& points,
                       const Camera& camera, double h_min, double h_max, const ScanPathOptions& options);
 

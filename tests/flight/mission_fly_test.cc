@@ -66,7 +66,15 @@ TEST(Fly, ScansAColumnWithoutCollisions) {
   ASSERT_EQ(j["instances"].size(), 1u);
   EXPECT_EQ(j["instances"][0]["id"], 101);
   EXPECT_TRUE(j["instances"][0]["scanned"].get<bool>());
-  EXPECT_GE(j["instances"][0]["exploration"]["alpha"].get<double>(), options.exploration.tau);
+  // α on arrival (after the mapped transit to the entry); exploration flies only when it is < τ.
+  const nlohmann::json& exploration = j["instances"][0]["exploration"];
+  const double alpha_on_arrival = exploration["alpha_on_arrival"].get<double>();
+  EXPECT_GT(alpha_on_arrival, 0.0);
+  EXPECT_EQ(exploration["explored"].get<bool>(), alpha_on_arrival < options.exploration.tau);
+  EXPECT_GE(exploration["alpha"].get<double>(), options.exploration.tau);
+  // Coverage of the visible surface is at least the raw coverage.
+  EXPECT_GE(j["instances"][0]["coverage_observable"].get<double>(), j["instances"][0]["coverage"].get<double>());
+  EXPECT_LE(j["instances"][0]["observable"].get<double>(), 1.0);
   EXPECT_LT(j["tracker"]["flight"]["ape_rmse"].get<double>(), 0.05);
   EXPECT_EQ(j["planner"]["transit"]["failures"], 0);
   // The log reads back, every frame belongs to the scan, reference.tum pairs with poses_gt.tum.
@@ -86,6 +94,8 @@ TEST(Fly, ScansAColumnWithoutCollisions) {
     EXPECT_LT((reference[i].pose.translation - flown[i].pose.translation).norm(), 0.1);
   }
   EXPECT_TRUE(fs::exists(root / "log" / "flight.json"));
+  EXPECT_TRUE(fs::exists(root / "log" / "coverage_missed.ply"));
+  EXPECT_TRUE(fs::exists(root / "log" / "coverage_hidden.ply"));
   EXPECT_FALSE(log.imu.empty());
   fs::remove_all(root);
 }

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -98,6 +99,43 @@ TEST(Exploration, CheckAndReplanDetoursAroundANewObstacle) {
   for (std::size_t i = 1; i < path.waypoints.size(); ++i)
     EXPECT_FALSE(map.SegmentBlocked(path.waypoints[i - 1].position, path.waypoints[i].position));
   EXPECT_LT((path.waypoints.back().position - Eigen::Vector3d(5, 0, 1.5)).norm(), 1e-9);
+}
+
+TEST(Exploration, CheckAndReplanMovesBlockedWaypointsAndDropsBuriedOnes) {
+  // A row of wall cells 1.5 m in front of y = 0, camera looking at the wall (+y).
+  ScanPath path;
+  path.distance = 1.5;
+  path.footprint = {2.0, 1.5};
+  for (int i = 0; i < 5; ++i) path.waypoints.push_back({Eigen::Vector3d(1.5 * i, -1.5, 1.5), M_PI / 2});
+  std::vector<Eigen::Vector3d> pts;
+  // A thin post right at waypoint 1 (movable), a 1.4 m block around waypoint 3 (not).
+  for (int k = 0; k <= 20; ++k) pts.emplace_back(1.5, -1.5, 0.1 * k);
+  for (int i = -7; i <= 7; ++i)
+    for (int j = -7; j <= 7; ++j)
+      for (int k = 0; k <= 30; k += 3) pts.emplace_back(4.5 + 0.1 * i, -1.5 + 0.1 * j, 0.1 * k);
+  const VoxelMap map = BuildWorldModel(pts, 0.1, 0.3);
+  ASSERT_TRUE(map.Blocked(path.waypoints[1].position));
+  const Eigen::Vector3d before = path.waypoints[1].position;
+  AStar astar;
+  ReplanOptions options;
+  int moved = -1, dropped = -1;
+  CheckAndReplan(map, &path, &astar, options, &moved, &dropped);
+  EXPECT_EQ(moved, 1);
+  EXPECT_EQ(dropped, 1);
+  // The moved waypoint (A* detour points sit on voxel centres, off z = 1.5): free, in its view
+  // frame within the allowances, yaw kept.
+  const auto it = std::find_if(path.waypoints.begin(), path.waypoints.end(), [](const ScanWaypoint& w) {
+    return std::abs(w.position.x() - 1.5) < 1.0 && std::abs(w.position.z() - 1.5) < 1e-9;
+  });
+  ASSERT_NE(it, path.waypoints.end());
+  EXPECT_FALSE(map.Blocked(it->position));
+  EXPECT_NEAR(it->yaw, M_PI / 2, 1e-12);
+  const Eigen::Vector3d offset = it->position - before;
+  EXPECT_LE(std::abs(offset.x()), options.max_shift * path.footprint.width + 1e-9);
+  EXPECT_LE(std::abs(offset.z()), 1e-9);  // the path's z range is one height
+  EXPECT_GE(offset.y(), -options.max_farther * path.distance - 1e-9);
+  EXPECT_LE(offset.y(), options.max_closer * path.distance + 1e-9);
+  for (const ScanWaypoint& w : path.waypoints) EXPECT_FALSE(map.Blocked(w.position));
 }
 
 }  // namespace

@@ -133,21 +133,52 @@ TEST(ScanPath, WallCoverageStaysAtDistanceAndCoversTheRectangle) {
     for (int k = 0; k <= 60; ++k) points.emplace_back(-5 + 0.1 * i, 5 - 0.15, 0.1 * k);
   ScanPathOptions options;
   options.shooting_distance = 2.0;
+  // The footprint of every waypoint at its own distance d from the face (tan(θ/2) = 0.8, 0.6).
+  struct Reach {
+    double left = 1e9, right = -1e9, bottom = 1e9, top = -1e9;
+  };
+  auto reach = [](const ScanPath& p) {
+    Reach r;
+    for (const ScanWaypoint& w : p.waypoints) {
+      const double d = 5 - 0.15 - w.position.y();
+      r.left = std::min(r.left, w.position.x() - 0.8 * d), r.right = std::max(r.right, w.position.x() + 0.8 * d);
+      r.bottom = std::min(r.bottom, w.position.z() - 0.6 * d), r.top = std::max(r.top, w.position.z() + 0.6 * d);
+    }
+    return r;
+  };
   const ScanPath path = WallCoverage(wall, points, TestCamera(), 0.8, 5.2, options);
   ASSERT_FALSE(path.waypoints.empty());
   EXPECT_EQ(static_cast<int>(path.waypoints.size()), path.turns * path.per_turn);
-  double x_min = 1e9, x_max = -1e9, z_min = 1e9, z_max = -1e9;
+  double z_min = 1e9, z_max = -1e9;
+  int at_d = 0;
   for (const ScanWaypoint& w : path.waypoints) {
-    EXPECT_NEAR(w.position.y(), 5 - 0.15 - 2.0, 1e-4);
+    // At D, edge cells up to D·(1 + edge_stretch) so their footprint reaches the wall's border.
+    const double d = 5 - 0.15 - w.position.y();
+    EXPECT_GE(d, 2.0 - 1e-4);
+    EXPECT_LE(d, 2.0 * (1 + options.edge_stretch) + 1e-4);
+    at_d += std::abs(d - 2.0) < 1e-4;
     EXPECT_NEAR(std::remainder(w.yaw - M_PI / 2, 2 * M_PI), 0, 1e-9);
-    x_min = std::min(x_min, w.position.x()), x_max = std::max(x_max, w.position.x());
     z_min = std::min(z_min, w.position.z()), z_max = std::max(z_max, w.position.z());
   }
-  // Footprints reach the ends of the wall, heights stay in the safe band.
-  EXPECT_LE(x_min - path.footprint.width / 2, -5 + 1e-3);
-  EXPECT_GE(x_max + path.footprint.width / 2, 5 - 1e-3);
+  EXPECT_GT(at_d, 0);
+  // Footprints reach the ends of the wall by edge_margin, heights stay in the safe band.
+  const Reach r = reach(path);
+  EXPECT_LE(r.left, -5 - options.edge_margin + 1e-3);
+  EXPECT_GE(r.right, 5 + options.edge_margin - 1e-3);
+  EXPECT_LE(r.bottom, 0.0);
+  EXPECT_GE(r.top, 6.0);
   EXPECT_GE(z_min, 0.8 - 1e-9);
   EXPECT_LE(z_max, 5.2 + 1e-9);
+  // A narrower band: the rows clamped to it move back until they see the bottom and the top;
+  // without edge_stretch they would leave strips of both unseen.
+  const Reach narrow = reach(WallCoverage(wall, points, TestCamera(), 1.3, 4.7, options));
+  EXPECT_LE(narrow.bottom, -options.edge_margin + 1e-3);
+  EXPECT_GE(narrow.top, 6 + options.edge_margin - 1e-3);
+  ScanPathOptions rigid = options;
+  rigid.edge_stretch = 0;
+  const Reach at_band = reach(WallCoverage(wall, points, TestCamera(), 1.3, 4.7, rigid));
+  EXPECT_GT(at_band.bottom, 0.0);
+  EXPECT_LT(at_band.top, 6.0);
   // Without points, the instance rectangle gives the same path.
   const ScanPath from_box = WallCoverage(wall, {}, TestCamera(), 0.8, 5.2, options);
   ASSERT_EQ(from_box.waypoints.size(), path.waypoints.size());
