@@ -14,6 +14,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "benchmarks/machine.h"
 #include "capture/raycaster.h"
 #include "core/fs.h"
 #include "datasets/mesh_sampling.h"
@@ -29,7 +30,6 @@
 #include <ompl/geometric/planners/rrt/RRTstar.h>
 #include <ompl/util/Console.h>
 #include <ompl/util/RandomNumbers.h>
-#include "benchmarks/machine.h"
 #endif
 
 namespace mavis {
@@ -320,13 +320,17 @@ nlohmann::json RandomPairs(const TestMap& map, int pairs, unsigned seed) {
     TrajectoryStats stats;
     const bool ok = planner.PlanToGoal(map.world, start, goal, &traj, &stats);
     ms.push_back(stats.t_generate_ms + stats.t_optimize_ms + stats.t_astar_ms);
+    if (const char* debug = std::getenv("MAVIS_DEBUG"); debug && std::string(debug) == "2")
+      std::printf("  pair %d: %.2f ms (A* %.2f ms, %d expansions, %d rebounds)\n", i, ms.back(), stats.t_astar_ms,
+                  stats.astar_expansions, stats.rebounds);
     if (!ok) {
       // No control points: the global A* found no route in the inflated map (search box and
       // expansion caps included), as opposed to an optimiser that could not clear the obstacles.
       no_route += stats.control_points == 0;
       if (std::getenv("MAVIS_DEBUG"))
-        std::printf("  fail %d: rebounds %d astar %.1f ms cps %d len %.2f\n", i, stats.rebounds, stats.t_astar_ms,
-                    stats.control_points, stats.length);
+        std::printf("  fail %d: (%.2f %.2f %.2f) -> (%.2f %.2f %.2f) rebounds %d astar %.1f ms %d expansions cps %d len %.2f\n", i,
+                    start.position.x(), start.position.y(), start.position.z(), goal.x(), goal.y(), goal.z(), stats.rebounds,
+                    stats.t_astar_ms, stats.astar_expansions, stats.control_points, stats.length);
       continue;
     }
     ++success;
@@ -415,12 +419,22 @@ int main(int argc, char** argv) {
   using namespace mavis;
   const std::string out = argc > 1 ? argv[1] : std::string(MAVIS_SOURCE_DIR) + "/benchmarks/results/planning.json";
   nlohmann::json result;
-  result["machine"] = {{"cpu", CpuModel()}, {"cores", std::thread::hardware_concurrency()}, {"threads_used", 1}};
+  result["machine"] = {{"cpu", CpuModel()},
+                       {"cores", std::thread::hardware_concurrency()},
+                       {"threads_used", 1},
+                       {"load_average_start", LoadAverage()}};
   if (!std::getenv("MAVIS_SKIP_TABLE")) result["planning_table"] = PaperTable(200);
   if (std::getenv("MAVIS_ONLY_TABLE")) return 0;
+  if (const char* only = std::getenv("MAVIS_ONLY_MAP")) {  // one map's pairs, nothing written: cluttered, tunnel, paper, tunnel_preset
+    const std::string name = only;
+    RandomPairs(name == "cluttered" ? ClutteredHall() : name == "tunnel" ? NarrowTunnel() : SiteMap(name == "paper" ? "paper" : "tunnel"),
+                100, name == "cluttered" ? 1 : name == "tunnel" ? 2 : 3);
+    return 0;
+  }
   result["random_pairs"] = {RandomPairs(ClutteredHall(), 100, 1), RandomPairs(NarrowTunnel(), 100, 2)};
   for (const char* preset : {"paper", "tunnel"}) result["random_pairs"].push_back(RandomPairs(SiteMap(preset), 100, 3));
   result["tracking"] = Tracking();
+  result["machine"]["load_average_end"] = LoadAverage();
   WriteFileAtomic(out, result.dump(2) + "\n");
   std::printf("wrote %s\n", out.c_str());
   return 0;

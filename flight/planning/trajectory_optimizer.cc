@@ -61,21 +61,60 @@ void TrajectoryOptions::Check() const {
 }
 
 TrajectoryOptimizer::TrajectoryOptimizer(TrajectoryOptions options)
-    : options_(options), astar_(options.astar), global_astar_([&] {
+    : options_(options),
+      astar_(options.astar),
+      fine_astar_([&] {
+        AStarOptions fine = options.astar;
+        fine.coarsening = 1;
+        return fine;
+      }()),
+      global_astar_([&] {
         AStarOptions global = options.astar;
         global.search_margin = std::max(global.search_margin, 6.0);
+        global.coarsening = 1;
+        // A route that needs more leaves the box or fills a large pocket: the map-wide search on
+        // a coarser lattice is cheaper than the rest of this one.
+        global.max_expansions = std::min(global.max_expansions, 250000);
         return global;
+      }()),
+      map_astar_([&] {
+        AStarOptions wide = options.astar;
+        // Bounds the cost of a goal with no route at all (a pocket sealed by inflation): the routes
+        // of the generated presets need under 100 000.
+        wide.max_expansions = std::min(wide.max_expansions, 500000);
+        return wide;
       }()) {
   options_.Check();
+}
+
+AStarResult TrajectoryOptimizer::GlobalRoute(const VoxelMap& map, const Eigen::Vector3d& start,
+                                             const Eigen::Vector3d& goal) {
+  AStarResult local = global_astar_.Search(map, start, goal);
+  const Eigen::AlignedBox3d extent = map.Extent();
+  if (local.found || extent.isEmpty() || map.Blocked(goal)) return local;
+  // The route may leave the box (a door beyond it, a room entered from the far side): search the
+  // whole map, coarsening the lattice until the box fits the cell cap, and at least twice when the
+  // local search ran out of expansions.
+  Eigen::AlignedBox3d box = extent;
+  box.extend(start);
+  box.extend(goal);
+  const Eigen::Vector3d voxels = box.sizes() / map.resolution() + Eigen::Vector3d::Ones();
+  int k = local.expansions >= global_astar_.options().max_expansions ? 2 : 1;
+  while (k < 8 && voxels.prod() / (k * k * k) > static_cast<double>(map_astar_.options().max_cells)) ++k;
+  AStarResult wide = map_astar_.Search(map, start, goal, box, k);
+  wide.expansions += local.expansions;
+  return wide;
 }
 
 bool TrajectoryOptimizer::PlanToGoal(const VoxelMap& map, const TrajectoryStart& start, const Eigen::Vector3d& goal,
                                      UniformBspline* trajectory, TrajectoryStats* stats) {
   std::vector<Eigen::Vector3d> waypoints{goal}, route;
   double global_ms = 0.0;
+  int global_expansions = 0;
   if (map.SegmentBlocked(start.position, goal)) {
     const auto t0 = Now();
-    const AStarResult found = global_astar_.Search(map, start.position, goal);
+    const AStarResult found = GlobalRoute(map, start.position, goal);
+    global_expansions = found.expansions;
     if (found.found) {
       route = found.path;
       waypoints = ShortcutPath(map, route);
@@ -85,28 +124,35 @@ bool TrajectoryOptimizer::PlanToGoal(const VoxelMap& map, const TrajectoryStart&
     if (!found.found) {
       *stats = TrajectoryStats{};
       stats->t_astar_ms = global_ms;
+      stats->astar_expansions = global_expansions;
       return false;
     }
   }
   bool ok = Plan(map, start, waypoints, trajectory, stats);
   if (!ok && route.empty()) {
     const auto t0 = Now();
-    const AStarResult found = global_astar_.Search(map, start.position, goal);
+    const AStarResult found = GlobalRoute(map, start.position, goal);
     if (found.found) route = found.path;
     global_ms += MillisecondsSince(t0);
+    global_expansions += found.expansions;
   }
-  if (!ok && !route.empty()) {
-    // Corners of the shortcut path cut too close: follow the full voxel path instead.
-    const double first_ms = stats->t_generate_ms + stats->t_optimize_ms + stats->t_astar_ms;
-    ok = Plan(map, start, std::vector<Eigen::Vector3d>(route.begin() + 1, route.end()), trajectory, stats);
-    stats->t_optimize_ms += first_ms;
+  // Corners of the shortcut path cut too close: follow the full voxel path instead, then the
+  // same with control points twice as dense (the curve hugs its control polygon closer).
+  for (const double spacing : {options_.control_spacing, 0.5 * options_.control_spacing}) {
+    if (ok || route.empty()) break;
+    const double spent_ms = stats->t_generate_ms + stats->t_optimize_ms + stats->t_astar_ms;
+    ok = PlanWithSpacing(map, start, std::vector<Eigen::Vector3d>(route.begin() + 1, route.end()), spacing, trajectory,
+                         stats);
+    stats->t_optimize_ms += spent_ms;
   }
   stats->t_astar_ms += global_ms;
+  stats->astar_expansions += global_expansions;
   return ok;
 }
 
 UniformBspline TrajectoryOptimizer::InitialTrajectory(const TrajectoryStart& start,
-                                                      const std::vector<Eigen::Vector3d>& waypoints) const {
+                                                      const std::vector<Eigen::Vector3d>& waypoints,
+                                                      double control_spacing) const {
   MAVIS_CHECK_INPUT(!waypoints.empty(), "trajectory: no goal given");
   std::vector<Eigen::Vector3d> poly{start.position};
   for (const auto& w : waypoints)
@@ -114,7 +160,7 @@ UniformBspline TrajectoryOptimizer::InitialTrajectory(const TrajectoryStart& sta
   std::vector<double> cumulative{0.0};
   for (std::size_t i = 1; i < poly.size(); ++i) cumulative.push_back(cumulative.back() + (poly[i] - poly[i - 1]).norm());
   const double length = cumulative.back();
-  const double dt = options_.control_spacing / options_.max_velocity;
+  const double dt = (control_spacing > 0 ? control_spacing : options_.control_spacing) / options_.max_velocity;
   const Trapezoid profile(length, start.velocity.norm(), options_.max_velocity, 0.7 * options_.max_acceleration);
   const int k_total = std::max(4, static_cast<int>(std::ceil(profile.t3 / dt)));
   const double time_scale = profile.t3 / (k_total * dt);  // stretch so the profile ends on a knot
@@ -178,7 +224,12 @@ bool TrajectoryOptimizer::AddAnchors(const VoxelMap& map, const std::vector<Eige
     while (ia > 0 && map.Blocked(q[ia])) --ia;
     while (ib < n - 1 && map.Blocked(q[ib])) ++ib;
     const auto t0 = Now();
-    const AStarResult guide = astar_.Search(map, q[ia], q[ib]);
+    AStarResult guide = astar_.Search(map, q[ia], q[ib]);
+    stats->astar_expansions += guide.expansions;
+    if (!guide.found && astar_.options().coarsening > 1) {  // a gap narrower than the coarse cells
+      guide = fine_astar_.Search(map, q[ia], q[ib]);
+      stats->astar_expansions += guide.expansions;
+    }
     stats->t_astar_ms += MillisecondsSince(t0);
     if (!guide.found) return false;
     const auto& path = guide.path;
@@ -255,9 +306,15 @@ void TrajectoryOptimizer::Optimize(std::vector<Eigen::Vector3d>* q_ptr, double d
 bool TrajectoryOptimizer::Plan(const VoxelMap& map, const TrajectoryStart& start,
                                const std::vector<Eigen::Vector3d>& waypoints, UniformBspline* trajectory,
                                TrajectoryStats* stats) {
+  return PlanWithSpacing(map, start, waypoints, options_.control_spacing, trajectory, stats);
+}
+
+bool TrajectoryOptimizer::PlanWithSpacing(const VoxelMap& map, const TrajectoryStart& start,
+                                          const std::vector<Eigen::Vector3d>& waypoints, double control_spacing,
+                                          UniformBspline* trajectory, TrajectoryStats* stats) {
   *stats = TrajectoryStats{};
   const auto t_begin = Now();
-  UniformBspline initial = InitialTrajectory(start, waypoints);
+  UniformBspline initial = InitialTrajectory(start, waypoints, control_spacing);
   stats->t_generate_ms = MillisecondsSince(t_begin);
   const auto t_opt = Now();
   std::vector<Eigen::Vector3d> q = initial.control_points();

@@ -39,6 +39,7 @@ struct TrajectoryOptions {
   static AStarOptions GuideSearch() {
     AStarOptions o;
     o.heuristic_weight = 3.0;
+    o.coarsening = 2;  // 0.2 m cells at 0.1 m voxels; a failed coarse search retries on the voxels
     return o;
   }
 };
@@ -54,6 +55,7 @@ struct TrajectoryStats {
   double t_generate_ms = 0.0;  // T_G: initial B-spline
   double t_optimize_ms = 0.0;  // T_opt: L-BFGS over all rebounds (without A*)
   double t_astar_ms = 0.0;     // T_A*: guide paths
+  int astar_expansions = 0;     // cells expanded by all A* searches of the plan
   int rebounds = 0;
   int reallocations = 0;
   int iterations = 0;
@@ -73,12 +75,16 @@ class TrajectoryOptimizer {
             UniformBspline* trajectory, TrajectoryStats* stats);
 
   // Plan&MoveToGoal over any distance: when the straight line is blocked, an A* path on the
-  // inflated grid (line-of-sight shortcut) gives the waypoints, then Plan().
+  // inflated grid (line-of-sight shortcut) gives the waypoints, then Plan(). The route is searched
+  // around start and goal first, then across the map's whole extent (on a coarser lattice when
+  // that box exceeds the A* cell cap).
   bool PlanToGoal(const VoxelMap& map, const TrajectoryStart& start, const Eigen::Vector3d& goal,
                   UniformBspline* trajectory, TrajectoryStats* stats);
 
-  // The initial B-spline: the polyline timed by a trapezoidal speed profile, sampled every dt.
-  UniformBspline InitialTrajectory(const TrajectoryStart& start, const std::vector<Eigen::Vector3d>& waypoints) const;
+  // The initial B-spline: the polyline timed by a trapezoidal speed profile, sampled every dt =
+  // control_spacing / max_velocity (`control_spacing` 0: the option's).
+  UniformBspline InitialTrajectory(const TrajectoryStart& start, const std::vector<Eigen::Vector3d>& waypoints,
+                                   double control_spacing = 0.0) const;
 
   // Any sampled point of the curve in a blocked voxel.
   static bool InCollision(const VoxelMap& map, const UniformBspline& trajectory);
@@ -89,10 +95,17 @@ class TrajectoryOptimizer {
                   std::vector<AnchorPair>* pairs, TrajectoryStats* stats, bool* any);
   void Optimize(std::vector<Eigen::Vector3d>* q, double dt, const std::vector<AnchorPair>& pairs, double lambda_c,
                 TrajectoryStats* stats);
+  // Plan() with control points `control_spacing` metres apart at max_velocity.
+  bool PlanWithSpacing(const VoxelMap& map, const TrajectoryStart& start, const std::vector<Eigen::Vector3d>& waypoints,
+                       double control_spacing, UniformBspline* trajectory, TrajectoryStats* stats);
+  // The global route of PlanToGoal: in the box around start and goal, then across the map.
+  AStarResult GlobalRoute(const VoxelMap& map, const Eigen::Vector3d& start, const Eigen::Vector3d& goal);
 
   TrajectoryOptions options_;
-  AStar astar_;
-  AStar global_astar_;
+  AStar astar_;       // guide paths (options.astar)
+  AStar fine_astar_;  // guide paths on the voxels when a coarse guide search fails
+  AStar global_astar_;  // PlanToGoal's route in the box around start and goal
+  AStar map_astar_;     // the same across the map's extent
 };
 
 }  // namespace mavis

@@ -21,6 +21,13 @@ void VoxelMap::Reserve(std::size_t voxels) {
 void VoxelMap::Clear() {
   std::fill(keys_.begin(), keys_.end(), kEmpty);
   size_ = 0;
+  lo_ = Eigen::Vector3i::Constant(1);
+  hi_ = Eigen::Vector3i::Zero();
+}
+
+Eigen::AlignedBox3d VoxelMap::Extent() const {
+  if (size_ == 0) return Eigen::AlignedBox3d();
+  return Eigen::AlignedBox3d(lo_.cast<double>() * resolution_, (hi_ + Eigen::Vector3i::Ones()).cast<double>() * resolution_);
 }
 
 Eigen::Vector3i VoxelMap::Index(const Eigen::Vector3d& p) const {
@@ -45,7 +52,9 @@ void VoxelMap::Set(const Eigen::Vector3i& index, VoxelState state) {
     if (keys_[b] == kEmpty) {
       keys_[b] = key;
       states_[b] = static_cast<std::uint8_t>(state);
-      ++size_;
+      if (size_++ == 0) lo_ = hi_ = index;
+      lo_ = lo_.cwiseMin(index);
+      hi_ = hi_.cwiseMax(index);
       return;
     }
   }

@@ -61,6 +61,9 @@ class VoxelMap {
   // the end voxel becomes occupied when `hit` (a LiDAR return) and free otherwise (max range).
   void InsertRay(const Eigen::Vector3d& origin, const Eigen::Vector3d& end, bool hit = true);
 
+  // The box (metres) holding every stored voxel; empty for an empty map.
+  Eigen::AlignedBox3d Extent() const;
+
   // Voxels of the box in each state; the box is in metres, voxels by their centres.
   std::size_t CountKnown(const Eigen::AlignedBox3d& box) const;
   std::size_t CountInBox(const Eigen::AlignedBox3d& box) const;
@@ -96,6 +99,7 @@ class VoxelMap {
   std::vector<std::uint8_t> states_;
   std::size_t size_ = 0;
   int bits_ = 0;
+  Eigen::Vector3i lo_ = Eigen::Vector3i::Constant(1), hi_ = Eigen::Vector3i::Zero();  // index bounds of the stored voxels (when size_ > 0)
 };
 
 // World model from a prior map: occupied at the points, inflated within `inflation` metres.
