@@ -13,7 +13,7 @@ DEBIAN_PACKAGES = g++ cmake make ccache pkg-config \
   libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri \
   libgtest-dev libgmock-dev libbenchmark-dev
 # Peers the benchmarks compare against (not needed for build or tests).
-BENCH_PACKAGES = libompl-dev colmap python3-numpy python3-scipy python3-pil python3-opencv
+BENCH_PACKAGES = libompl-dev colmap python3-numpy python3-scipy python3-pil python3-opencv python3-torch
 
 .PHONY: all deps bench-deps build test test-fast demo bench clean
 
