@@ -179,7 +179,7 @@ void RegisterBuiltinStages() {
     RegisterStageType({"plan", 2, RunPlanStage});
     RegisterStageType({"fly", 3, RunFlyStage});
     RegisterStageType({"triage", 3, RunTriageStage});
-    RegisterStageType({"refine", 1, RunRefineStage});
+    RegisterStageType({"refine", 2, RunRefineStage});
     RegisterStageType({"splat", 1, RunSplatStage});
     RegisterStageType({"report", 1, RunReportStage});
   });

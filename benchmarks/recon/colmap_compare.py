@@ -96,6 +96,7 @@ def main():
     with open(os.path.join(a.work, "images.txt"), "w") as f:
         f.write("\n".join(fr["image"] for fr in frames) + "\n")
     timings = {}
+    load_start = " ".join(f"{x:.2f}" for x in os.getloadavg())
     threads = str(a.threads)
     run(["colmap", "feature_extractor", "--database_path", db, "--image_path", log,
          "--image_list_path", os.path.join(a.work, "images.txt"), "--ImageReader.camera_model", cam["model"],
@@ -166,6 +167,7 @@ def main():
            "prior": stats(pm, pd), "refined": stats(rm, rd),
            "reprojection": {"mean_px": sum(errors) / len(errors) if errors else 0.0, "observations": len(errors)},
            "stage_seconds": timings, "wall_seconds": sum(timings.values()),
+           "load_average_start": load_start, "load_average": " ".join(f"{x:.2f}" for x in os.getloadavg()),
            "settings": f"own SIFT (max {a.max_features}), sequential matcher overlap {a.overlap}, point_triangulator "
                        "from poses.tum, bundle_adjuster with the camera fixed, model_aligner to the prior centres"}
     doc = {"results": []}

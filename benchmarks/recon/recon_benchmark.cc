@@ -55,10 +55,10 @@ nlohmann::json SyntheticRow(const SyntheticSceneOptions& scene_options, const Po
           {"wall_seconds", seconds}};
 }
 
-nlohmann::json LogRow(const std::string& name, const std::filesystem::path& log, const std::filesystem::path& out,
-                      const RefineOptions& options) {
+nlohmann::json LogRow(const std::string& name, const std::filesystem::path& log, const std::filesystem::path& keep,
+                      const std::filesystem::path& out, const RefineOptions& options) {
   const auto start = std::chrono::steady_clock::now();
-  const nlohmann::json m = RunRefine(options, log, nullptr, nullptr, out);
+  const nlohmann::json m = RunRefine(options, log, keep.empty() ? nullptr : &keep, nullptr, out);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   MAVIS_CHECK_INPUT(m.contains("accuracy"), "{}: the log has no poses_gt.tum to measure against", log.string());
   return {{"name", name},
@@ -81,7 +81,7 @@ int main(int argc, char** argv) {
   CLI::App app("recon benchmark: synthetic orbit or a capture log with ground truth");
   SyntheticSceneOptions scene_options;
   RefineOptions refine;
-  std::string out = "benchmarks/results/recon.json", log, name, refine_out;
+  std::string out = "benchmarks/results/recon.json", log, keep, name, refine_out;
   bool verbose = false;
   app.add_option("--rings", scene_options.rings);
   app.add_option("--cameras-per-ring", scene_options.cameras_per_ring);
@@ -90,6 +90,7 @@ int main(int argc, char** argv) {
   app.add_option("--seed", scene_options.seed);
   app.add_option("--solver", refine.refinement.bundle_adjustment.linear_solver);
   app.add_option("--log", log, "Capture log with poses_gt.tum: run the refine stage on it");
+  app.add_option("--keep", keep, "Keep-list of frame ids for --log (default: all frames)");
   app.add_option("--name", name, "Row name for --log (default mavis_<log folder name>)");
   app.add_option("--refine-out", refine_out, "Where the refine stage writes for --log (default: a temp folder)");
   app.add_option("--out", out, "JSON file; rows of the same name are replaced, others kept");
@@ -97,6 +98,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   if (verbose) spdlog::set_level(spdlog::level::debug);
 
+  const std::string load_start = LoadAverage();
   nlohmann::json row;
   if (log.empty()) {
     row = SyntheticRow(scene_options, refine.refinement);
@@ -106,8 +108,9 @@ int main(int argc, char** argv) {
                                           ? std::filesystem::temp_directory_path() / ("mavis_recon_bench_" + name)
                                           : std::filesystem::path(refine_out);
     std::filesystem::remove_all(dir);
-    row = LogRow(name, log, dir, refine);
+    row = LogRow(name, log, keep, dir, refine);
   }
+  row["load_average_start"] = load_start;
   row["load_average"] = LoadAverage();
   nlohmann::json doc = nlohmann::json::object();
   if (std::filesystem::is_regular_file(out)) doc = nlohmann::json::parse(ReadTextFile(out), nullptr, false);

@@ -145,5 +145,56 @@ TEST(BundleAdjustment, RefinesFocalAndDistortion) {
   EXPECT_LT(result.reprojection.mean, 0.5);
 }
 
+TEST(PoseRefinement, FramesMovedBeyondTheToleranceStayAtTheirPrior) {
+  // A tolerance of one sigma (5 cm / 1 degree): the frames whose prior is further off than that
+  // would move beyond it, so they are reverted and reported; the others are refined.
+  SyntheticSceneOptions o;
+  o.rings = 2;
+  o.cameras_per_ring = 24;
+  o.num_points = 400;
+  o.num_floor_points = 400;
+  SyntheticScene scene = MakeSyntheticScene(o);
+  Reconstruction& rec = scene.reconstruction;
+  PoseRefinementOptions options;
+  options.tolerance_sigmas = 1.0;
+  const PoseRefinementResult result = RefinePoses(options, rec);
+  const double max_move = 0.05, max_turn = 1.0;
+  int reverted = 0;
+  for (const RefineImage& im : rec.images) {
+    const double move = (im.cam_from_world.Inverse().translation - im.prior_cam_from_world.Inverse().translation).norm();
+    const double turn = RotationAngleDeg(im.cam_from_world.rotation, im.prior_cam_from_world.rotation);
+    EXPECT_LE(move, max_move + 1e-9) << im.frame_id;
+    EXPECT_LE(turn, max_turn + 1e-9) << im.frame_id;
+    if (im.refined) continue;
+    ++reverted;
+    EXPECT_LT(move, 1e-12);
+    EXPECT_LT(turn, 1e-6);  // acos near 1
+    EXPECT_NE(im.unrefined_reason.find("beyond the tolerance"), std::string::npos) << im.unrefined_reason;
+  }
+  std::printf("%d of %zu frames reverted to their prior\n", reverted, rec.images.size());
+  EXPECT_EQ(result.unrefined, reverted);
+  EXPECT_GT(reverted, 0);
+  EXPECT_GT(result.refined, static_cast<int>(rec.images.size()) / 3);
+}
+
+TEST(PoseRefinement, NoTracksLeavesEveryFrameAtItsPriorWithAReason) {
+  SyntheticSceneOptions o;
+  o.rings = 1;
+  o.cameras_per_ring = 6;
+  o.num_points = 50;
+  o.num_floor_points = 0;
+  SyntheticScene scene = MakeSyntheticScene(o);
+  Reconstruction& rec = scene.reconstruction;
+  rec.points.clear();
+  const PoseRefinementResult result = RefinePoses(PoseRefinementOptions(), rec);
+  EXPECT_EQ(result.refined, 0);
+  EXPECT_EQ(result.unrefined, 6);
+  for (const RefineImage& im : rec.images) {
+    EXPECT_FALSE(im.refined);
+    EXPECT_FALSE(im.unrefined_reason.empty());
+    EXPECT_EQ((im.cam_from_world.translation - im.prior_cam_from_world.translation).norm(), 0.0);
+  }
+}
+
 }  // namespace
 }  // namespace mavis

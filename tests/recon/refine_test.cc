@@ -7,6 +7,8 @@
 #include <fstream>
 
 #include <opencv2/imgproc.hpp>
+#include <spdlog/sinks/ringbuffer_sink.h>
+#include <spdlog/spdlog.h>
 
 #include "core/error.h"
 #include "core/fs.h"
@@ -113,8 +115,19 @@ TEST_F(RefineStage, RefinesRenderedCaptureAndWritesOutputs) {
   EXPECT_EQ(m["unrefined"][1]["frame"], 10);
   EXPECT_EQ(m["refined"], 34);
 
+  EXPECT_NE(m["unrefined"][1]["reason"].get<std::string>().find("a prior far off"), std::string::npos)
+      << m["unrefined"][1]["reason"];
+  const std::string csv = ReadTextFile(root_ / "out" / "unrefined.csv");
+  EXPECT_EQ(csv.rfind("frame,reason\n5,no features\n10,", 0), 0u) << csv;
+
   ASSERT_EQ(poses.size(), 36u);
   EXPECT_LT((poses[10].pose.translation - priors[10].pose.translation).norm(), 1e-9);
+  // No frame moved from its prior by more than the tolerance (4 sigmas: 0.2 m, 4 degrees), so
+  // none ends further from the truth than its prior plus that.
+  for (std::size_t i = 0; i < poses.size(); ++i) {
+    EXPECT_LE((poses[i].pose.translation - priors[i].pose.translation).norm(), 0.2) << i;
+    EXPECT_LE(RotationAngleDeg(poses[i].pose.rotation, priors[i].pose.rotation), 4.0) << i;
+  }
   const ColmapModel model = ReadColmapText(root_ / "out" / "sparse");
   EXPECT_EQ(model.images.size(), 36u);
   EXPECT_GT(model.points.size(), 100u);
@@ -136,14 +149,27 @@ TEST_F(RefineStage, KeepListFailureCases) {
   }
   EXPECT_FALSE(fs::exists(root_ / "out_none"));
 
-  // Two frames only: refined from their priors or left there with a reason, never worse.
+  // Two frames only: a warning, then refined from their priors or left there with a reason,
+  // never moved beyond the tolerance.
   WriteFileAtomic(root_ / "two.txt", "0\n1\n");
   const fs::path two = root_ / "two.txt";
+  const auto sink = std::make_shared<spdlog::sinks::ringbuffer_sink_mt>(64);
+  spdlog::default_logger()->sinks().push_back(sink);
   const nlohmann::json m = RunRefine(Options(), root_ / "log", &two, nullptr, root_ / "out_two");
+  spdlog::default_logger()->sinks().pop_back();
+  bool warned = false;
+  for (const std::string& line : sink->last_formatted()) warned |= line.find("only two frames") != std::string::npos;
+  EXPECT_TRUE(warned);
   EXPECT_EQ(m["kept_by_triage"], 2);
   EXPECT_EQ(m["dropped_by_triage"].size(), 34u);
-  const double tolerance_m = 4 * 0.05;
-  EXPECT_LT(m["accuracy"]["refined"]["p95_m"].get<double>(), m["accuracy"]["prior"]["p95_m"].get<double>() + tolerance_m);
+  EXPECT_EQ(m["refined"].get<int>() + static_cast<int>(m["unrefined"].size()), 2);
+  const std::vector<TimedPose> poses = ReadTum(root_ / "out_two" / "poses.tum");
+  const std::vector<TimedPose> priors = ReadTum(root_ / "log" / "poses.tum");
+  ASSERT_EQ(poses.size(), 2u);
+  for (std::size_t i = 0; i < 2; ++i) {
+    EXPECT_LE((poses[i].pose.translation - priors[i].pose.translation).norm(), 0.2) << i;
+    EXPECT_LE(RotationAngleDeg(poses[i].pose.rotation, priors[i].pose.rotation), 4.0) << i;
+  }
 }
 
 }  // namespace
