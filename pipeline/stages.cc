@@ -180,7 +180,7 @@ void RegisterBuiltinStages() {
     RegisterStageType({"fly", 3, RunFlyStage});
     RegisterStageType({"triage", 3, RunTriageStage});
     RegisterStageType({"refine", 2, RunRefineStage});
-    RegisterStageType({"splat", 1, RunSplatStage});
+    RegisterStageType({"splat", 2, RunSplatStage});
     RegisterStageType({"report", 1, RunReportStage});
   });
 }

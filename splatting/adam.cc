@@ -28,6 +28,7 @@ void Adam::Step(const std::array<double, 6>& lr, const Gaussians& grads, Gaussia
   k = 0;
   v.ForEachGroup([&](std::vector<float>& p, int) { vs[k++] = &p; });
   for (int group = 0; group < 6; ++group) {
+    if (g[group]->empty() && !params[group]->empty()) continue;  // frozen this step (moments kept)
     const float step_size = float(lr[group] / bc1);
     const float inv_bc2 = float(1.0 / std::sqrt(bc2));
     float* p = params[group]->data();

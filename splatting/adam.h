@@ -17,7 +17,8 @@ struct Adam {
 
   // Moments for a model of `n` Gaussians, all zero.
   void Reset(std::size_t n);
-  // One update; lr[g] for the groups in GaussiansT::ForEachGroup order.
+  // One update; lr[g] for the groups in GaussiansT::ForEachGroup order. A group whose gradient
+  // vector is empty is left alone (parameters and moments), e.g. higher SH updated less often.
   void Step(const std::array<double, 6>& lr, const Gaussians& grads, Gaussians* model);
 };
 

@@ -358,10 +358,11 @@ void BackwardTile(int tile, const T* dl_dimage, RasterState<T>* s) {
   }
 }
 
-// Chains the screen-space partials of Gaussian i back to its parameters.
+// Chains the screen-space partials of Gaussian i back to its parameters; with `pose`, writes its
+// term of the camera pose gradient (6 values, see RasterizeBackward).
 template <typename T>
 void BackwardGaussian(std::size_t i, const GaussiansT<T>& m, const CameraT<T>& cam, const RasterState<T>& s,
-                      const T* gs, GaussiansT<T>* grads) {
+                      const T* gs, GaussiansT<T>* grads, T* pose) {
   const Vec3<T> p(m.means[3 * i], m.means[3 * i + 1], m.means[3 * i + 2]);
   const Vec3<T> t(s.cam_points[3 * i], s.cam_points[3 * i + 1], s.cam_points[3 * i + 2]);
   // Colour (SH) and its view direction.
@@ -370,9 +371,9 @@ void BackwardGaussian(std::size_t i, const GaussiansT<T>& m, const CameraT<T>& c
   const Vec3<T> dir = dirv / dist;
   bool cl[3] = {s.clamped[3 * i] != 0, s.clamped[3 * i + 1] != 0, s.clamped[3 * i + 2] != 0};
   Vec3<T> dl_ddir;
-  sh::Backward(s.sh_degree, dir.data(), &m.sh_rest[45 * i], gs + 6, cl, &grads->sh_dc[3 * i], &grads->sh_rest[45 * i],
-               dl_ddir.data());
-  Vec3<T> dl_dp = (dl_ddir - dir * dir.dot(dl_ddir)) / dist;
+  sh::Backward(s.sh_degree, dir.data(), &m.sh_rest[45 * i], gs + 6, cl, &grads->sh_dc[3 * i],
+               grads->sh_rest.empty() ? nullptr : &grads->sh_rest[45 * i], dl_ddir.data());
+  const Vec3<T> dl_dp_sh = (dl_ddir - dir * dir.dot(dl_ddir)) / dist;
   // Opacity.
   const T o = s.opacity[i];
   grads->opacities[i] += gs[5] * o * (T(1) - o);
@@ -418,8 +419,19 @@ void BackwardGaussian(std::size_t i, const GaussiansT<T>& m, const CameraT<T>& c
   dl_dt.x() += gs[0] * cam.fx * iz;
   dl_dt.y() += gs[1] * cam.fy * iz;
   dl_dt.z() += -gs[0] * cam.fx * t.x() * iz2 - gs[1] * cam.fy * t.y() * iz2;
-  dl_dp += cam.rot.transpose() * dl_dt;
+  const Vec3<T> dl_dp = dl_dp_sh + cam.rot.transpose() * dl_dt;
   for (int k = 0; k < 3; ++k) grads->means[3 * i + k] += dl_dp[k];
+  if (pose) {
+    // Left perturbation Exp(rho, omega): t -> t + omega x t + rho, camera-frame covariance
+    // Sc -> exp(omega^) Sc exp(-omega^), camera centre -> c - R^T rho (the SH view direction).
+    // With G = dL/dSc: dL/domega = -2 vee(Sc G - G Sc), since tr([a]x [w]x) = -2 a.w.
+    const Vec3<T> d_rho = dl_dt + cam.rot * dl_dp_sh;
+    const Mat3<T> sc_cam = cam.rot * sigma * cam.rot.transpose();
+    const Mat3<T> g_cam = cam.rot * d_sigma * cam.rot.transpose();
+    const Mat3<T> a = sc_cam * g_cam - g_cam * sc_cam;
+    const Vec3<T> d_omega = t.cross(dl_dt) - T(2) * Vec3<T>(a(2, 1), a(0, 2), a(1, 0));
+    for (int k = 0; k < 3; ++k) pose[k] = d_rho[k], pose[3 + k] = d_omega[k];
+  }
   // Sigma = M M^T with M = R S.
   const Mat3<T> d_m = T(2) * d_sigma * mm;
   for (int k = 0; k < 3; ++k) grads->log_scales[3 * i + k] += d_m.col(k).dot(r.col(k)) * sc[k];
@@ -463,13 +475,14 @@ void RasterizeForward(const GaussiansT<T>& model, const RasterCamera& camera, in
 
 template <typename T>
 void RasterizeBackward(const GaussiansT<T>& model, const RasterCamera& camera, const T* dl_dimage, RasterState<T>* s,
-                       GaussiansT<T>* grads) {
+                       GaussiansT<T>* grads, T dl_dpose[6]) {
   const std::size_t n = model.size();
   s->pair_grads.resize(9 * s->NumPairs());
   ParallelFor(static_cast<std::size_t>(s->tiles_x) * s->tiles_y, [&](std::size_t begin, std::size_t end) {
     for (std::size_t t = begin; t < end; ++t) BackwardTile(static_cast<int>(t), dl_dimage, s);
   });
   s->grad_mean2d.assign(2 * n, T(0));
+  if (dl_dpose) s->pose_grads.assign(6 * n, T(0));
   const CameraT<T> cam(camera);
   ParallelFor(
       n,
@@ -481,10 +494,23 @@ void RasterizeBackward(const GaussiansT<T>& model, const RasterCamera& camera, c
             for (int c = 0; c < 9; ++c) gs[c] += s->pair_grads[9 * std::size_t(k) + c];
           }
           s->grad_mean2d[2 * i] = gs[0], s->grad_mean2d[2 * i + 1] = gs[1];
-          BackwardGaussian(i, model, cam, *s, gs, grads);
+          BackwardGaussian(i, model, cam, *s, gs, grads, dl_dpose ? &s->pose_grads[6 * i] : nullptr);
         }
       },
       1024);
+  if (dl_dpose) {  // in index order, in double: independent of the thread schedule
+    double sum[6] = {0, 0, 0, 0, 0, 0};
+    for (std::size_t i = 0; i < n; ++i)
+      for (int k = 0; k < 6; ++k) sum[k] += double(s->pose_grads[6 * i + k]);
+    for (int k = 0; k < 6; ++k) dl_dpose[k] = T(sum[k]);
+  }
+}
+
+Rigid3d PoseExp(const double xi[6]) {
+  const Eigen::Vector3d omega(xi[3], xi[4], xi[5]);
+  const double angle = omega.norm();
+  const Eigen::Quaterniond q = angle > 0 ? Eigen::Quaterniond(Eigen::AngleAxisd(angle, omega / angle)) : Eigen::Quaterniond::Identity();
+  return Rigid3d(q, Eigen::Vector3d(xi[0], xi[1], xi[2]));
 }
 
 template void RasterizeForward(const GaussiansT<float>&, const RasterCamera&, int, const float[3], RasterState<float>*,
@@ -492,8 +518,8 @@ template void RasterizeForward(const GaussiansT<float>&, const RasterCamera&, in
 template void RasterizeForward(const GaussiansT<double>&, const RasterCamera&, int, const double[3],
                                RasterState<double>*, double*);
 template void RasterizeBackward(const GaussiansT<float>&, const RasterCamera&, const float*, RasterState<float>*,
-                                GaussiansT<float>*);
+                                GaussiansT<float>*, float[6]);
 template void RasterizeBackward(const GaussiansT<double>&, const RasterCamera&, const double*, RasterState<double>*,
-                                GaussiansT<double>*);
+                                GaussiansT<double>*, double[6]);
 
 }  // namespace mavis

@@ -53,6 +53,7 @@ struct RasterState {
   // pair order so the result does not depend on the thread schedule.
   std::vector<T> pair_grads;
   std::vector<T> grad_mean2d;  // 2N dL/dmean2d in pixels, for densification
+  std::vector<T> pose_grads;   // 6N per-Gaussian dL/dpose terms, summed in index order (when asked)
 
   std::size_t NumPairs() const { return tile_gauss.size(); }
   std::size_t NumVisible() const { return order.size(); }
@@ -63,10 +64,17 @@ template <typename T>
 void RasterizeForward(const GaussiansT<T>& model, const RasterCamera& camera, int sh_degree, const T bg[3],
                       RasterState<T>* state, T* image);
 
-// Adds dL/dparameters to `grads` (same size as model) for dL/dimage (planar like image); fills
-// state->grad_mean2d. Must follow RasterizeForward with the same model and camera.
+// Adds dL/dparameters to `grads` (same size as model; grads->sh_rest may be empty to skip the
+// higher-order SH) for dL/dimage (planar like image); fills state->grad_mean2d. Must follow
+// RasterizeForward with the same model and camera. With `dl_dpose`, also writes the gradient
+// with respect to a left perturbation of the camera, cam_from_world <- Exp(xi) cam_from_world,
+// xi = (translation, rotation vector) in the camera frame (see PoseExp).
 template <typename T>
 void RasterizeBackward(const GaussiansT<T>& model, const RasterCamera& camera, const T* dl_dimage,
-                       RasterState<T>* state, GaussiansT<T>* grads);
+                       RasterState<T>* state, GaussiansT<T>* grads, T dl_dpose[6] = nullptr);
+
+// Exp(xi) of se(3) as used by RasterizeBackward's pose gradient: rotation exp(omega^), translation rho
+// (a first-order-exact retraction, enough for small corrections).
+Rigid3d PoseExp(const double xi[6]);
 
 }  // namespace mavis

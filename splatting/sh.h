@@ -82,7 +82,8 @@ void Evaluate(int degree, const T* dir, const T* dc, const T* rest, T* rgb, bool
   }
 }
 
-// Adds dL/dcoefficients and returns dL/ddir (unit direction) for dL/drgb.
+// Adds dL/dcoefficients and returns dL/ddir (unit direction) for dL/drgb; g_rest may be null
+// (higher-order coefficients frozen this iteration).
 template <typename T>
 void Backward(int degree, const T* dir, const T* rest, const T* dl_drgb, const bool* clamped, T* g_dc,
               T* g_rest, T* dl_ddir) {
@@ -96,7 +97,7 @@ void Backward(int degree, const T* dir, const T* rest, const T* dl_drgb, const b
     g_dc[c] += b[0] * g;
     for (int k = 1; k < n; ++k) {
       const T coeff = rest[c * kShRest + k - 1];
-      g_rest[c * kShRest + k - 1] += b[k] * g;
+      if (g_rest) g_rest[c * kShRest + k - 1] += b[k] * g;
       for (int a = 0; a < 3; ++a) dl_ddir[a] += d[a][k] * coeff * g;
     }
   }

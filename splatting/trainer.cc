@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -53,6 +54,55 @@ void SplatOptions::Check() const {
   MAVIS_CHECK_INPUT(checkpoint_every >= 0, "splat options: checkpoint_every must be >= 0, got {}", checkpoint_every);
   MAVIS_CHECK_INPUT(halt_after >= 0, "splat options: halt_after must be >= 0, got {}", halt_after);
   for (double c : background) MAVIS_CHECK_INPUT(c >= 0 && c <= 1, "splat options: background values must be in [0, 1], got {}", c);
+  MAVIS_CHECK_INPUT(resolution_levels >= 0 && resolution_levels <= 4, "splat options: resolution_levels must be 0..4, got {}", resolution_levels);
+  MAVIS_CHECK_INPUT(resolution_until >= 0 && resolution_until <= 1, "splat options: resolution_until must be in [0, 1], got {}", resolution_until);
+  MAVIS_CHECK_INPUT(sh_rest_every >= 1, "splat options: sh_rest_every must be >= 1, got {}", sh_rest_every);
+  MAVIS_CHECK_INPUT(pose_from >= 1, "splat options: pose_from must be >= 1, got {}", pose_from);
+  positive(lr_pose_translation, "lr_pose_translation");
+  positive(lr_pose_rotation, "lr_pose_rotation");
+  MAVIS_CHECK_INPUT(align_steps >= 0, "splat options: align_steps must be >= 0, got {}", align_steps);
+  MAVIS_CHECK_INPUT(align_downscale >= 1, "splat options: align_downscale must be >= 1, got {}", align_downscale);
+  positive(align_lr_translation, "align_lr_translation");
+  positive(align_lr_rotation, "align_lr_rotation");
+}
+
+RasterCamera DownscaleCamera(const RasterCamera& camera, int factor) {
+  if (factor <= 1) return camera;
+  RasterCamera c = camera;
+  c.width = camera.width / factor, c.height = camera.height / factor;
+  c.fx = camera.fx / factor, c.fy = camera.fy / factor;
+  c.cx = (camera.cx + 0.5) / factor - 0.5, c.cy = (camera.cy + 0.5) / factor - 0.5;
+  return c;
+}
+
+void DownscaleImage(const std::vector<float>& image, int width, int height, int factor, std::vector<float>* out) {
+  const int w = width / factor, h = height / factor;
+  out->resize(3 * std::size_t(w) * h);
+  const float scale = 1.0f / float(factor * factor);
+  for (int c = 0; c < 3; ++c) {
+    const float* src = image.data() + std::size_t(c) * width * height;
+    float* dst = out->data() + std::size_t(c) * w * h;
+    for (int y = 0; y < h; ++y) {
+      float* row = dst + std::size_t(y) * w;
+      std::fill_n(row, w, 0.0f);
+      for (int dy = 0; dy < factor; ++dy) {
+        const float* s = src + std::size_t(y * factor + dy) * width;
+        for (int x = 0; x < w; ++x)
+          for (int dx = 0; dx < factor; ++dx) row[x] += s[x * factor + dx];
+      }
+      for (int x = 0; x < w; ++x) row[x] *= scale;
+    }
+  }
+}
+
+int ResolutionFactor(const SplatOptions& options, int it, int width, int height) {
+  if (options.resolution_levels == 0 || options.resolution_until <= 0) return 1;
+  const double progress = double(it - 1) / options.iterations / options.resolution_until;
+  if (progress >= 1) return 1;
+  int factor = 1 << (options.resolution_levels - int(progress * options.resolution_levels));
+  // Never below 16 pixels a side (one tile): tiny views would learn nothing.
+  while (factor > 1 && (width / factor < 16 || height / factor < 16)) factor /= 2;
+  return factor;
 }
 
 double SceneExtent(const std::vector<TrainingView>& views) {
@@ -69,7 +119,7 @@ double SceneExtent(const std::vector<TrainingView>& views) {
 namespace {
 
 constexpr char kCheckpointMagic[8] = {'M', 'V', 'S', 'P', 'L', 'C', 'K', '\n'};
-constexpr std::uint32_t kCheckpointVersion = 1;
+constexpr std::uint32_t kCheckpointVersion = 2;  // 2: per-view pose corrections
 
 float Logit(float p) { return std::log(p / (1.0f - p)); }
 
@@ -133,6 +183,42 @@ Eigen::Vector3d LookAt(const std::vector<TrainingView>& views) {
   return mean + mean_dir.normalized() * SceneExtent(views);  // parallel axes: look ahead
 }
 
+// Adam on a 6-DoF pose correction (left se(3) perturbation), in double.
+struct PoseAdam {
+  static constexpr int kValues = 7 + 6 + 6 + 1;  // correction (qw qx qy qz tx ty tz), m, v, step
+  Rigid3d correction;
+  double m[6] = {0, 0, 0, 0, 0, 0}, v[6] = {0, 0, 0, 0, 0, 0};
+  double step = 0;
+
+  // Moves the correction against `grad` (dL/dxi at the corrected pose).
+  void Step(const float grad[6], double lr_translation, double lr_rotation) {
+    step += 1;
+    const double bc1 = 1 - std::pow(0.9, step), bc2 = 1 - std::pow(0.999, step);
+    double xi[6];
+    for (int k = 0; k < 6; ++k) {
+      m[k] = 0.9 * m[k] + 0.1 * grad[k];
+      v[k] = 0.999 * v[k] + 0.001 * double(grad[k]) * grad[k];
+      xi[k] = -(k < 3 ? lr_translation : lr_rotation) * (m[k] / bc1) / (std::sqrt(v[k] / bc2) + 1e-15);
+    }
+    correction = PoseExp(xi) * correction;
+  }
+  void Save(double* out) const {
+    const Eigen::Quaterniond& q = correction.rotation;
+    const double head[7] = {q.w(), q.x(), q.y(), q.z(), correction.translation.x(), correction.translation.y(), correction.translation.z()};
+    std::copy(head, head + 7, out);
+    std::copy(m, m + 6, out + 7);
+    std::copy(v, v + 6, out + 13);
+    out[19] = step;
+  }
+  void Load(const double* in) {
+    correction.rotation = Eigen::Quaterniond(in[0], in[1], in[2], in[3]);
+    correction.translation = Eigen::Vector3d(in[4], in[5], in[6]);
+    std::copy(in + 7, in + 13, m);
+    std::copy(in + 13, in + 19, v);
+    step = in[19];
+  }
+};
+
 struct Checkpoint {
   int iteration = 0;
   Gaussians model;
@@ -140,6 +226,7 @@ struct Checkpoint {
   DensityStats stats;
   std::string rng;
   std::vector<int> queue;
+  std::vector<double> poses;  // PoseAdam::kValues per view when poses are optimised, else empty
 };
 
 void AppendBytes(std::string* out, const void* p, std::size_t n) { out->append(static_cast<const char*>(p), n); }
@@ -161,6 +248,7 @@ void WriteCheckpoint(const std::filesystem::path& path, const Checkpoint& c) {
   AppendVector(&out, c.stats.max_radius);
   AppendVector(&out, c.queue);
   AppendVector(&out, std::vector<char>(c.rng.begin(), c.rng.end()));
+  AppendVector(&out, c.poses);
   WriteFileAtomic(path, out);
 }
 
@@ -198,7 +286,7 @@ Checkpoint ReadCheckpoint(const std::filesystem::path& path) {
   r.Bytes(magic, 8);
   MAVIS_CHECK_INPUT(std::memcmp(magic, kCheckpointMagic, 8) == 0, "{}: not a mavis splat checkpoint", path.string());
   r.Bytes(&version, sizeof(version));
-  MAVIS_CHECK_INPUT(version == kCheckpointVersion, "{}: checkpoint version {} (expected {})", path.string(), version, kCheckpointVersion);
+  MAVIS_CHECK_INPUT(version == 1 || version == kCheckpointVersion, "{}: checkpoint version {} (expected {})", path.string(), version, kCheckpointVersion);
   Checkpoint c;
   r.Bytes(&c.iteration, sizeof(c.iteration));
   r.Bytes(&c.adam.step, sizeof(c.adam.step));
@@ -210,6 +298,7 @@ Checkpoint ReadCheckpoint(const std::filesystem::path& path) {
   std::vector<char> rng;
   r.Vector(&rng);
   c.rng.assign(rng.begin(), rng.end());
+  if (version >= 2) r.Vector(&c.poses);
   const std::size_t n = c.model.size();
   bool consistent = c.adam.m.size() == n && c.adam.v.size() == n && c.stats.count.size() == n;
   c.model.ForEachGroup([&](const std::vector<float>& v, int k) { consistent = consistent && v.size() == n * k; });
@@ -291,7 +380,10 @@ Gaussians InitGaussians(const TrainingData& data, int count, std::uint64_t seed)
 }
 
 nlohmann::json EvaluateSplat(const Gaussians& model, const std::vector<const TrainingView*>& views, int sh_degree,
-                             const std::array<double, 3>& background, const std::filesystem::path& render_dir) {
+                             const std::array<double, 3>& background, const std::filesystem::path& render_dir,
+                             const std::vector<Rigid3d>* cam_from_world) {
+  MAVIS_CHECK_INPUT(!cam_from_world || cam_from_world->size() == views.size(), "splat eval: {} poses for {} views",
+                    cam_from_world ? cam_from_world->size() : 0, views.size());
   nlohmann::json per_view = nlohmann::json::array();
   double psnr_sum = 0, ssim_sum = 0, masked_sum = 0, masked_ssim_sum = 0;
   int masked_views = 0;
@@ -300,11 +392,14 @@ nlohmann::json EvaluateSplat(const Gaussians& model, const std::vector<const Tra
   std::vector<float> image, target;
   std::vector<unsigned char> mask;
   const float bg[3] = {float(background[0]), float(background[1]), float(background[2])};
-  for (const TrainingView* v : views) {
+  for (std::size_t vi = 0; vi < views.size(); ++vi) {
+    const TrainingView* v = views[vi];
     const int w = v->camera.width, h = v->camera.height;
     image.resize(3 * std::size_t(w) * h);
     v->load_image(&target);
-    RasterizeForward(model, v->camera, sh_degree, bg, &state, image.data());
+    RasterCamera camera = v->camera;
+    if (cam_from_world) camera.cam_from_world = (*cam_from_world)[vi];
+    RasterizeForward(model, camera, sh_degree, bg, &state, image.data());
     const double psnr = Psnr(image.data(), target.data(), w, h, 3);
     const double ssim = Ssim(image.data(), target.data(), w, h, 3, &ws);
     nlohmann::json entry = {{"view", v->name}, {"psnr", psnr}, {"ssim", ssim}};
@@ -332,6 +427,45 @@ nlohmann::json EvaluateSplat(const Gaussians& model, const std::vector<const Tra
   if (masked_views > 0) out["psnr_masked"] = masked_sum / masked_views, out["ssim_masked"] = masked_ssim_sum / masked_views;
   out["masked_views"] = masked_views;
   out["views"] = per_view;
+  return out;
+}
+
+std::vector<Rigid3d> AlignTestPoses(const Gaussians& model, const std::vector<const TrainingView*>& views,
+                                    const SplatOptions& options, double extent) {
+  std::vector<Rigid3d> out;
+  RasterState<float> state;
+  SsimWorkspace<float> ws;
+  Gaussians grads;
+  std::vector<float> full, target, image, dl;
+  const float bg[3] = {float(options.background[0]), float(options.background[1]), float(options.background[2])};
+  for (const TrainingView* v : views) {
+    const int factor = std::max(1, std::min({options.align_downscale, v->camera.width / 16, v->camera.height / 16}));
+    RasterCamera camera = DownscaleCamera(v->camera, factor);
+    v->load_image(&full);
+    DownscaleImage(full, v->camera.width, v->camera.height, factor, &target);
+    const std::size_t size = 3 * std::size_t(camera.width) * camera.height;
+    image.resize(size), dl.resize(size);
+    PoseAdam adam;
+    Rigid3d best = camera.cam_from_world;
+    float best_loss = std::numeric_limits<float>::infinity();
+    for (int step = 0; step <= options.align_steps; ++step) {
+      camera.cam_from_world = adam.correction * v->camera.cam_from_world;
+      RasterizeForward(model, camera, options.sh_degree, bg, &state, image.data());
+      const float loss = PhotometricLoss(image.data(), target.data(), camera.width, camera.height,
+                                         float(options.lambda_dssim), &ws, dl.data());
+      if (loss < best_loss) best_loss = loss, best = camera.cam_from_world;
+      if (step == options.align_steps) break;
+      grads.Resize(model.size());
+      grads.SetZero();
+      grads.sh_rest.clear();  // only the pose gradient is used
+      float dl_dpose[6];
+      RasterizeBackward(model, camera, dl.data(), &state, &grads, dl_dpose);
+      // Linear decay to a tenth so the last steps settle.
+      const double decay = 1.0 - 0.9 * step / std::max(1, options.align_steps - 1);
+      adam.Step(dl_dpose, options.align_lr_translation * extent * decay, options.align_lr_rotation * decay);
+    }
+    out.push_back(best);
+  }
   return out;
 }
 
@@ -365,10 +499,16 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
     state.adam.Reset(state.model.size());
     state.stats.Reset(state.model.size());
   }
+  std::vector<PoseAdam> poses(data.views.size());
+  if (options.optimize_poses && !state.poses.empty()) {
+    MAVIS_CHECK_INPUT(state.poses.size() == poses.size() * PoseAdam::kValues, "{}: checkpoint has pose corrections for {} views, data has {}",
+                      checkpoint_path.string(), state.poses.size() / PoseAdam::kValues, poses.size());
+    for (std::size_t i = 0; i < poses.size(); ++i) poses[i].Load(&state.poses[i * PoseAdam::kValues]);
+  }
   CheckFinite(state.model, "splat initialisation");
 
   // Bad input that would otherwise train silently into nothing.
-  std::vector<float> target, image, dl;
+  std::vector<float> full, target, image, dl;
   std::size_t black = 0, blind = 0;
   for (int i : train) {
     data.views[i].load_image(&target);
@@ -401,18 +541,39 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
       state.queue = train;
       std::shuffle(state.queue.begin(), state.queue.end(), rng);
     }
-    const TrainingView& view = data.views[state.queue.back()];
+    const int view_index = state.queue.back();
+    const TrainingView& view = data.views[view_index];
     state.queue.pop_back();
-    const int w = view.camera.width, h = view.camera.height;
+    const int factor = ResolutionFactor(options, it, view.camera.width, view.camera.height);
+    RasterCamera camera = DownscaleCamera(view.camera, factor);
+    const bool pose_step = options.optimize_poses && it >= options.pose_from;
+    if (options.optimize_poses) camera.cam_from_world = poses[view_index].correction * view.camera.cam_from_world;
+    const int w = camera.width, h = camera.height;
     const std::size_t size = 3 * std::size_t(w) * h;
-    view.load_image(&target);
+    if (factor > 1) {
+      view.load_image(&full);
+      DownscaleImage(full, view.camera.width, view.camera.height, factor, &target);
+    } else {
+      view.load_image(&target);
+    }
     image.resize(size), dl.resize(size);
     const int degree = std::min(options.sh_degree, (it - 1) / options.sh_degree_every);
-    RasterizeForward(state.model, view.camera, degree, bg, &raster, image.data());
+    RasterizeForward(state.model, camera, degree, bg, &raster, image.data());
     const float loss = PhotometricLoss(image.data(), target.data(), w, h, float(options.lambda_dssim), &ssim_ws, dl.data());
-    grads.Resize(state.model.size());
-    grads.SetZero();
-    RasterizeBackward(state.model, view.camera, dl.data(), &raster, &grads);
+    // Higher-order SH only every sh_rest_every iterations (and not at all at degree 0): the
+    // other steps skip their gradient, its zeroing and their Adam update.
+    const bool rest_step = degree > 0 && it % options.sh_rest_every == 0;
+    const std::size_t n = state.model.size();
+    grads.ForEachGroup([&](std::vector<float>& g, int k) {
+      if (&g == &grads.sh_rest && !rest_step) g.clear();
+      else g.assign(n * k, 0.0f);
+    });
+    float dl_dpose[6];
+    RasterizeBackward(state.model, camera, dl.data(), &raster, &grads, pose_step ? dl_dpose : nullptr);
+    if (pose_step) {  // learning rates decay exponentially to a tenth over the run
+      const double decay = std::pow(0.1, double(it - 1) / std::max(1, options.iterations - 1));
+      poses[view_index].Step(dl_dpose, options.lr_pose_translation * extent * decay, options.lr_pose_rotation * decay);
+    }
     if (it <= options.densify_until) state.stats.Add(raster);
     const double t = double(it - 1) / std::max(1, options.iterations - 1);
     const double lr_pos = std::exp((1 - t) * std::log(options.lr_position) + t * std::log(options.lr_position_final)) * extent;
@@ -441,6 +602,11 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
       std::ostringstream out;
       out << rng;
       state.rng = out.str();
+      state.poses.clear();
+      if (options.optimize_poses) {
+        state.poses.resize(poses.size() * PoseAdam::kValues);
+        for (std::size_t i = 0; i < poses.size(); ++i) poses[i].Save(&state.poses[i * PoseAdam::kValues]);
+      }
       WriteCheckpoint(checkpoint_path, state);
     }
   }
@@ -459,8 +625,36 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
       staging = std::make_unique<StagingDir>(out_dir / "renders");
       render_dir = staging->path();
     }
-    metrics = EvaluateSplat(state.model, test_views, options.sh_degree, options.background, render_dir);
+    if (options.align_steps > 0 && !test_views.empty()) {
+      // Both figures: as posed, and after aligning each test pose to the frozen model.
+      const auto align_start = std::chrono::steady_clock::now();
+      const std::vector<Rigid3d> aligned = AlignTestPoses(state.model, test_views, options, extent);
+      nlohmann::json a = EvaluateSplat(state.model, test_views, options.sh_degree, options.background, render_dir, &aligned);
+      metrics = EvaluateSplat(state.model, test_views, options.sh_degree, options.background, {});
+      double shift = 0, turn = 0;
+      for (std::size_t i = 0; i < test_views.size(); ++i) {
+        const Rigid3d& before = test_views[i]->camera.cam_from_world;
+        const double dt = (aligned[i].Inverse().translation - before.Inverse().translation).norm();
+        const double dr = RotationAngleDeg(aligned[i].rotation, before.rotation);
+        a["views"][i]["align_translation_m"] = dt, a["views"][i]["align_rotation_deg"] = dr;
+        shift += dt / test_views.size(), turn += dr / test_views.size();
+      }
+      a["mean_translation_m"] = shift, a["mean_rotation_deg"] = turn;
+      a["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - align_start).count();
+      metrics["aligned"] = a;
+    } else {
+      metrics = EvaluateSplat(state.model, test_views, options.sh_degree, options.background, render_dir);
+    }
     if (staging) staging->Commit();
+  }
+  if (options.optimize_poses) {
+    double shift = 0, turn = 0;
+    for (int i : train) {
+      const Rigid3d& before = data.views[i].camera.cam_from_world;
+      shift += ((poses[i].correction * before).Inverse().translation - before.Inverse().translation).norm() / train.size();
+      turn += RotationAngleDeg(poses[i].correction.rotation, Eigen::Quaterniond::Identity()) / train.size();
+    }
+    metrics["pose_correction"] = {{"mean_translation_m", shift}, {"mean_rotation_deg", turn}};
   }
   if (test_views.empty()) spdlog::warn("splat: no held-out views; psnr and ssim are null");
   metrics["gaussians"] = state.model.size();

@@ -45,6 +45,22 @@ struct SplatOptions {
   bool resume = false;               // continue from out_dir/checkpoint.bin
   bool write_renders = true;         // renders of the test views beside ground truth
   double near = 0.1;                 // near plane in metres
+  // Progressive resolution: train at 1/2^resolution_levels of the image size first, halving the
+  // factor at equal steps until `resolution_until` of the run, then at full size (0 levels: off).
+  int resolution_levels = 2;
+  double resolution_until = 0.5;
+  int sh_rest_every = 4;             // step the higher-order SH every N iterations (others skip their backward and Adam)
+  // Per-training-view pose correction (Adam on a left se(3) perturbation of each view's pose).
+  bool optimize_poses = false;
+  int pose_from = 500;               // start correcting poses at this iteration (the model must exist first)
+  double lr_pose_translation = 1e-3; // times the scene extent, per step of a view, decaying to a tenth over the run
+  double lr_pose_rotation = 1e-3;    // radians per step of a view, likewise
+  // Test-pose alignment at evaluation (model frozen): Adam steps per held-out view, at
+  // 1/align_downscale of its size; metrics then carry both the plain and the aligned figures.
+  int align_steps = 0;
+  int align_downscale = 2;
+  double align_lr_translation = 2e-3;  // times the scene extent, decaying linearly to a tenth
+  double align_lr_rotation = 2e-3;     // radians, likewise
 
   void Check() const;  // throws InputError naming the field
 };
@@ -53,7 +69,10 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(SplatOptions, iterations, sh_deg
                                                 lr_rotation, lambda_dssim, densify_from, densify_until, densify_every,
                                                 densify_grad_threshold, percent_dense, min_opacity, opacity_reset_every,
                                                 max_gaussians, background, random_init, seed, test_every,
-                                                checkpoint_every, halt_after, resume, write_renders, near)
+                                                checkpoint_every, halt_after, resume, write_renders, near,
+                                                resolution_levels, resolution_until, sh_rest_every, optimize_poses,
+                                                pose_from, lr_pose_translation, lr_pose_rotation, align_steps,
+                                                align_downscale, align_lr_translation, align_lr_rotation)
 
 // One posed image. Images are loaded on demand so memory does not grow with the number of views.
 struct TrainingView {
@@ -77,9 +96,25 @@ struct TrainingData {
 nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data, const std::filesystem::path& out_dir);
 
 // PSNR and SSIM of `model` on `views` (full frame and, where masks exist, inside them); writes
-// side-by-side renders to render_dir when it is not empty.
+// side-by-side renders to render_dir when it is not empty. `cam_from_world`, when given, replaces
+// the views' poses (one per view, e.g. from AlignTestPoses).
 nlohmann::json EvaluateSplat(const Gaussians& model, const std::vector<const TrainingView*>& views, int sh_degree,
-                             const std::array<double, 3>& background, const std::filesystem::path& render_dir);
+                             const std::array<double, 3>& background, const std::filesystem::path& render_dir,
+                             const std::vector<Rigid3d>* cam_from_world = nullptr);
+
+// Test-pose alignment with the model frozen: options.align_steps Adam steps on a 6-DoF correction
+// of each view's pose minimising the training loss at 1/options.align_downscale of its size.
+// Returns the refined cam_from_world per view.
+std::vector<Rigid3d> AlignTestPoses(const Gaussians& model, const std::vector<const TrainingView*>& views,
+                                    const SplatOptions& options, double extent);
+
+// The camera and image of a view at 1/factor of its size (factor-by-factor box average,
+// intrinsics scaled about pixel centres).
+RasterCamera DownscaleCamera(const RasterCamera& camera, int factor);
+void DownscaleImage(const std::vector<float>& image, int width, int height, int factor, std::vector<float>* out);
+
+// Downscale factor of progressive resolution at iteration `it` (1-based) for a width x height view.
+int ResolutionFactor(const SplatOptions& options, int it, int width, int height);
 
 // Initial Gaussians: one per point (scale from the 3 nearest neighbours, opacity 0.1), or
 // `count` random ones inside the region the cameras look at.

@@ -1,8 +1,11 @@
 # Samples points on a site mesh near one instance, a stand-in for the prior map when initialising
 # a splat model of an orbit capture (docs/splatting.md, "Quality"). Pure Python, no numpy.
-# Usage: site_points.py SITE INSTANCE RADIUS_M N_INSTANCE N_BACKGROUND OUT.ply
-import struct, sys, random, math
+# Usage: site_points.py SITE INSTANCE RADIUS_M N_INSTANCE N_BACKGROUND OUT.ply [FALLOFF_M]
+# With FALLOFF_M, background density is uniform within FALLOFF_M of the instance and falls as
+# 1/distance^2 beyond (about constant density in the images of an orbit around it).
+import itertools, struct, sys, random, math
 site, inst, radius, n_inst, n_bg, out = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5]), sys.argv[6]
+falloff = float(sys.argv[7]) if len(sys.argv) > 7 else 0.0
 import json
 meta = json.load(open(site + '/site.json'))
 c = [i for i in meta['instances'] if i['id'] == inst][0]['centre']
@@ -28,19 +31,21 @@ for idx, fi in faces:
         tri = (V[idx[0]], V[idx[t]], V[idx[t + 1]])
         (tris_i if fi == inst else tris_b).append(tri)
 def sample(tris, n, keep):
-    w = [tri_area(*t) for t in tris]
+    cum = list(itertools.accumulate(tri_area(*t) for t in tris))
     pts = []
     tries = 0
     while len(pts) < n and tries < 200 * n:
-        tries += 1
-        a, b, cc = random.choices(tris, weights=w)[0]
-        r1, r2 = random.random(), random.random()
-        if r1 + r2 > 1: r1, r2 = 1 - r1, 1 - r2
-        p = [a[j] + r1 * (b[j] - a[j]) + r2 * (cc[j] - a[j]) for j in range(3)]
-        if keep(p): pts.append(p)
+        for a, b, cc in random.choices(tris, cum_weights=cum, k=min(4096, 200 * n - tries)):
+            tries += 1
+            r1, r2 = random.random(), random.random()
+            if r1 + r2 > 1: r1, r2 = 1 - r1, 1 - r2
+            p = [a[j] + r1 * (b[j] - a[j]) + r2 * (cc[j] - a[j]) for j in range(3)]
+            if keep(p) and len(pts) < n: pts.append(p)
     return pts
 # Background triangles clipped to the radius first so sampling is not wasted far away.
-near = lambda p: (p[0]-c[0])**2 + (p[1]-c[1])**2 < radius**2
+def near(p):
+    d2 = (p[0]-c[0])**2 + (p[1]-c[1])**2
+    return d2 < radius**2 and (falloff <= 0 or d2 <= falloff**2 or random.random() < falloff**2 / d2)
 tris_b = [t for t in tris_b if any(near(v) for v in t) or tri_area(*t) > 4]
 P = [(p, inst) for p in sample(tris_i, n_inst, lambda p: True)] + [(p, -1) for p in sample(tris_b, n_bg, near)]
 with open(out, 'wb') as f:

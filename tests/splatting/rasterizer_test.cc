@@ -82,6 +82,64 @@ TEST_P(GradientCheck, EveryParameterMatchesCentralDifferences) {
 
 INSTANTIATE_TEST_SUITE_P(ShDegrees, GradientCheck, ::testing::Values(0, 1, 2, 3));
 
+TEST(Rasterizer, PoseGradientMatchesCentralDifferences) {
+  // Gradient with respect to cam_from_world <- PoseExp(xi) cam_from_world (translation, rotation).
+  RasterCamera cam = TestCamera(72, 56, 60);
+  cam.cam_from_world = Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d(0.2, 1, 0.1).normalized())),
+                               Eigen::Vector3d(0.2, -0.1, 4));
+  const GaussiansT<double> m = RandomGaussians<double>(12, 17, 0.8, 0.15, 0.2);
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<double> w(3 * cam.width * cam.height);
+  for (double& v : w) v = u(rng);
+  for (int degree : {0, 3}) {
+    RasterState<double> state;
+    std::vector<double> image(w.size());
+    const double bg[3] = {0.2, 0.3, 0.4};
+    RasterizeForward(m, cam, degree, bg, &state, image.data());
+    ASSERT_GT(state.NumVisible(), 8u);
+    GaussiansT<double> grads;
+    grads.Resize(m.size());
+    grads.SetZero();
+    double analytic[6];
+    RasterizeBackward(m, cam, w.data(), &state, &grads, analytic);
+    // A pose step moves every Gaussian at once, so at h = 1e-6 some pixel already crosses the
+    // 1/255 alpha cut-off (a jump of ~1e-3 in the loss); 1e-7 stays clear of it on this scene.
+    const double h = 1e-7;
+    for (int k = 0; k < 6; ++k) {
+      double xi[6] = {0, 0, 0, 0, 0, 0};
+      RasterCamera moved = cam;
+      xi[k] = h;
+      moved.cam_from_world = PoseExp(xi) * cam.cam_from_world;
+      const double plus = WeightedSum(m, moved, degree, w);
+      xi[k] = -h;
+      moved.cam_from_world = PoseExp(xi) * cam.cam_from_world;
+      const double minus = WeightedSum(m, moved, degree, w);
+      const double numeric = (plus - minus) / (2 * h);
+      EXPECT_LT(std::abs(analytic[k] - numeric) / std::max(1.0, std::abs(numeric)), 1e-4)
+          << "degree " << degree << " pose[" << k << "] analytic " << analytic[k] << " numeric " << numeric;
+    }
+  }
+}
+
+TEST(Rasterizer, SkippingHigherShLeavesTheOtherGradients) {
+  const RasterCamera cam = TestCamera(64, 48, 50);
+  const Gaussians m = RandomGaussians<float>(30, 9);
+  std::vector<float> image(3 * 64 * 48), w(image.size(), 0.01f);
+  RasterState<float> state;
+  const float bg[3] = {0, 0, 0};
+  RasterizeForward(m, cam, 3, bg, &state, image.data());
+  Gaussians all, skip;
+  all.Resize(m.size()), all.SetZero(), skip.Resize(m.size()), skip.SetZero();
+  skip.sh_rest.clear();
+  RasterizeBackward(m, cam, w.data(), &state, &all);
+  RasterizeBackward(m, cam, w.data(), &state, &skip);
+  EXPECT_TRUE(skip.sh_rest.empty());
+  EXPECT_EQ(all.means, skip.means);
+  EXPECT_EQ(all.sh_dc, skip.sh_dc);
+  EXPECT_EQ(all.rotations, skip.rotations);
+}
+
 TEST(Rasterizer, FloatPathMatchesDoublePath) {
   const RasterCamera cam = TestCamera(100, 70, 80);
   const GaussiansT<double> md = RandomGaussians<double>(40, 11);

@@ -2,6 +2,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <sstream>
 
 #include <gtest/gtest.h>
@@ -76,6 +77,8 @@ TEST(TrainSplat, ResumeEqualsAnUninterruptedRun) {
   const TrainingData data = SyntheticData(Truth(), 10, 48, 32);
   SplatOptions o = SmallRun(100);
   o.densify_every = 20, o.densify_from = 20, o.opacity_reset_every = 40, o.max_gaussians = 1000;
+  // Progressive resolution (default on) changes level at 25 and 50; higher SH every 3rd step.
+  o.sh_degree_every = 20, o.sh_rest_every = 3;
   const auto full = TempDir("full"), parts = TempDir("parts");
   TrainSplat(o, data, full);
   o.halt_after = 50;
@@ -101,6 +104,96 @@ TEST(TrainSplat, DensificationGrowsAnUnderfittedModelAndRespectsTheCap) {
   const nlohmann::json capped = TrainSplat(o, data, TempDir("cap"));
   EXPECT_LE(int(capped["gaussians"]), 25);
   EXPECT_GT(int(capped["gaussians"]), 10);
+}
+
+// Views of `data` with their poses moved by ~`metres` and ~`degrees` (seeded).
+std::vector<Rigid3d> PerturbPoses(TrainingData* data, double metres, double degrees, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n(0, 1);
+  std::vector<Rigid3d> truth;
+  for (auto& v : data->views) {
+    truth.push_back(v.camera.cam_from_world);
+    const double xi[6] = {metres * n(rng), metres * n(rng), metres * n(rng), degrees * M_PI / 180 * n(rng),
+                          degrees * M_PI / 180 * n(rng), degrees * M_PI / 180 * n(rng)};
+    v.camera.cam_from_world = PoseExp(xi) * v.camera.cam_from_world;
+  }
+  return truth;
+}
+
+double PoseError(const Rigid3d& a, const Rigid3d& b) { return (a.Inverse().translation - b.Inverse().translation).norm(); }
+
+TEST(AlignTestPoses, RecoversPerturbedPosesWithTheModelFrozen) {
+  const Gaussians truth = Truth();
+  TrainingData data = SyntheticData(truth, 4, 96, 72);
+  const std::vector<Rigid3d> exact = PerturbPoses(&data, 0.02, 0.5, 3);
+  std::vector<const TrainingView*> views;
+  for (const auto& v : data.views) views.push_back(&v);
+  SplatOptions o;
+  o.align_steps = 100, o.align_downscale = 1;
+  const std::vector<Rigid3d> aligned = AlignTestPoses(truth, views, o, 3.0);
+  std::vector<Rigid3d> given;
+  for (const auto& v : data.views) given.push_back(v.camera.cam_from_world);
+  const nlohmann::json before = EvaluateSplat(truth, views, 3, o.background, {}, &given);
+  const nlohmann::json after = EvaluateSplat(truth, views, 3, o.background, {}, &aligned);
+  for (std::size_t i = 0; i < views.size(); ++i) {
+    // A small object far away: sideways shift and turn nearly trade off, so the centre error
+    // shrinks less than the image error (PSNR below).
+    EXPECT_LT(PoseError(aligned[i], exact[i]), 0.5 * PoseError(given[i], exact[i])) << i;
+  }
+  EXPECT_GT(double(after["psnr"]), double(before["psnr"]) + 15) << before["psnr"] << " -> " << after["psnr"];
+  // Exact poses stay (nearly) put.
+  const TrainingData posed = SyntheticData(truth, 4, 96, 72);
+  std::vector<const TrainingView*> exact_views;
+  for (const auto& v : posed.views) exact_views.push_back(&v);
+  const std::vector<Rigid3d> still = AlignTestPoses(truth, exact_views, o, 3.0);
+  for (std::size_t i = 0; i < views.size(); ++i) EXPECT_LT(PoseError(still[i], posed.views[i].camera.cam_from_world), 2e-3);
+}
+
+TEST(TrainSplat, PoseOptimisationCorrectsNoisyTrainingPoses) {
+  const Gaussians truth = Truth();
+  TrainingData data = SyntheticData(truth, 24, 64, 48);
+  const TrainingData exact = data;
+  PerturbPoses(&data, 0.03, 1.0, 5);
+  for (int i = 0; i < 24; i += 8) data.views[i].camera = exact.views[i].camera;  // held-out views keep exact poses
+  SplatOptions o = SmallRun(400);
+  const double fixed = TrainSplat(o, data, TempDir("noisy"))["psnr"];
+  o.optimize_poses = true, o.pose_from = 50, o.lr_pose_translation = 3e-3, o.lr_pose_rotation = 3e-3;
+  const auto dir = TempDir("pose_opt");
+  const nlohmann::json m = TrainSplat(o, data, dir);
+  EXPECT_GT(double(m["psnr"]), fixed + 0.7) << fixed << " -> " << m["psnr"];
+  EXPECT_GT(double(m["pose_correction"]["mean_translation_m"]), 0.0);
+  // Resume stays exact with the pose corrections in the checkpoint.
+  const auto parts = TempDir("pose_opt_parts");
+  o.halt_after = 170;
+  TrainSplat(o, data, parts);
+  o.halt_after = 0, o.resume = true;
+  TrainSplat(o, data, parts);
+  EXPECT_EQ(FileBytes(dir / "model.ply"), FileBytes(parts / "model.ply"));
+  EXPECT_EQ(FileBytes(dir / "checkpoint.bin"), FileBytes(parts / "checkpoint.bin"));
+}
+
+TEST(TrainSplat, ProgressiveResolutionSchedule) {
+  SplatOptions o;
+  o.iterations = 1000, o.resolution_levels = 2, o.resolution_until = 0.5;
+  EXPECT_EQ(ResolutionFactor(o, 1, 640, 480), 4);
+  EXPECT_EQ(ResolutionFactor(o, 250, 640, 480), 4);
+  EXPECT_EQ(ResolutionFactor(o, 251, 640, 480), 2);
+  EXPECT_EQ(ResolutionFactor(o, 500, 640, 480), 2);
+  EXPECT_EQ(ResolutionFactor(o, 501, 640, 480), 1);
+  EXPECT_EQ(ResolutionFactor(o, 1, 64, 48), 2);  // never below 16 pixels a side
+  o.resolution_levels = 0;
+  EXPECT_EQ(ResolutionFactor(o, 1, 640, 480), 1);
+  // Box average and intrinsics about pixel centres: a pixel-centre ray keeps its pixel.
+  RasterCamera cam = testing::TestCamera(8, 6, 10);
+  const RasterCamera half = DownscaleCamera(cam, 2);
+  EXPECT_EQ(half.width, 4);
+  EXPECT_DOUBLE_EQ((0.5 - cam.cx) / cam.fx, ((0.5 + 0.5) / 2 - 0.5 - half.cx) / half.fx);  // pixels 0 and 1 -> 0
+  std::vector<float> image(3 * 8 * 6), small;
+  for (std::size_t i = 0; i < image.size(); ++i) image[i] = float(i % 8);
+  DownscaleImage(image, 8, 6, 2, &small);
+  ASSERT_EQ(small.size(), 3u * 4 * 3);
+  EXPECT_FLOAT_EQ(small[0], 0.5f);
+  EXPECT_FLOAT_EQ(small[3], 6.5f);
 }
 
 TEST(TrainSplat, BadInput) {
