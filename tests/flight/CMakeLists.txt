@@ -2,3 +2,4 @@
 include(${CMAKE_CURRENT_SOURCE_DIR}/perception.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/planning.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/mission.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/localization.cmake OPTIONAL)

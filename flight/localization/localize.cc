@@ -1,0 +1,466 @@
+#include "flight/localization/localize.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <ctime>
+#include <random>
+#include <unordered_set>
+
+#include <Eigen/SVD>
+#include <spdlog/spdlog.h>
+
+#include "capture/rig.h"
+#include "capture/trajectory.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "datasets/mesh_sampling.h"
+#include "datasets/point_cloud.h"
+#include "datasets/site.h"
+#include "flight/control/flight_sim.h"
+
+namespace mavis {
+namespace {
+
+namespace fs = std::filesystem;
+
+Eigen::Vector3d RandomUnit(std::mt19937_64& rng) {
+  std::normal_distribution<double> normal(0.0, 1.0);
+  Eigen::Vector3d v;
+  do v = Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
+  while (v.norm() < 1e-6);
+  return v.normalized();
+}
+
+Rigid3d Interpolate(const TimedPose& a, const TimedPose& b, double t) {
+  const double s = b.timestamp > a.timestamp ? std::clamp((t - a.timestamp) / (b.timestamp - a.timestamp), 0.0, 1.0) : 0.0;
+  return {a.pose.rotation.slerp(s, b.pose.rotation), a.pose.translation + s * (b.pose.translation - a.pose.translation)};
+}
+
+// Pose at t along time-ordered poses (linear in position, slerp in rotation, clamped at the ends).
+Rigid3d SampleAt(const std::vector<TimedPose>& poses, double t) {
+  const auto it = std::upper_bound(poses.begin(), poses.end(), t,
+                                   [](double value, const TimedPose& p) { return value < p.timestamp; });
+  if (it == poses.begin()) return poses.front().pose;
+  if (it == poses.end()) return poses.back().pose;
+  return Interpolate(*(it - 1), *it, t);
+}
+
+// IMU samples held piecewise linear in time; the filter steps at every sample time, each step
+// with the mean of the rate and force at its ends (trapezoid).
+class ImuStepper {
+ public:
+  ImuStepper(const std::vector<ImuSample>& imu, Eskf& filter, double t0) : imu_(imu), filter_(filter), t_(t0) {
+    while (next_ < imu_.size() && imu_[next_].timestamp <= t_ + 1e-12) ++next_;
+  }
+  double time() const { return t_; }
+  double end_time() const { return imu_.back().timestamp; }
+
+  // Steps to t (≤ end_time()); calls on_step(time, at_sample) after every step.
+  template <typename Fn>
+  void To(double t, Fn&& on_step) {
+    while (t_ < t - 1e-12) {
+      const bool at_sample = next_ < imu_.size() && imu_[next_].timestamp <= t + 1e-12;
+      const double t_next = at_sample ? imu_[next_].timestamp : t;
+      ImuSample a = At(t_), b = At(t_next);
+      filter_.Propagate(0.5 * (a.gyro + b.gyro), 0.5 * (a.accel + b.accel), t_next - t_);
+      t_ = t_next;
+      if (at_sample) ++next_;
+      on_step(t_, at_sample);
+    }
+  }
+
+ private:
+  ImuSample At(double t) const {
+    if (next_ == 0) return imu_.front();
+    if (next_ >= imu_.size()) return imu_.back();
+    const ImuSample& a = imu_[next_ - 1];
+    const ImuSample& b = imu_[next_];
+    const double s = std::clamp((t - a.timestamp) / (b.timestamp - a.timestamp), 0.0, 1.0);
+    return {t, a.accel + s * (b.accel - a.accel), a.gyro + s * (b.gyro - a.gyro)};
+  }
+
+  const std::vector<ImuSample>& imu_;
+  Eskf& filter_;
+  double t_;
+  std::size_t next_ = 0;
+};
+
+// One point per scan_voxel (first come), at least min_range away, then evenly strided.
+std::vector<std::size_t> ThinScan(const LidarFrame& frame, const LocalizationOptions& o) {
+  std::unordered_set<std::uint64_t> seen;
+  seen.reserve(frame.size());
+  std::vector<std::size_t> kept;
+  const float inv = static_cast<float>(1.0 / o.scan_voxel);
+  const float min_range2 = static_cast<float>(o.min_range * o.min_range);
+  for (std::size_t i = 0; i < frame.size(); ++i) {
+    const Eigen::Vector3f& p = frame.points[i];
+    if (!p.allFinite() || p.squaredNorm() < min_range2) continue;
+    const Eigen::Vector3f c = (p * inv).array().floor();
+    const std::uint64_t key = (std::uint64_t(std::int64_t(c.x()) + (1 << 20)) & 0x1fffff) |
+                              ((std::uint64_t(std::int64_t(c.y()) + (1 << 20)) & 0x1fffff) << 21) |
+                              ((std::uint64_t(std::int64_t(c.z()) + (1 << 20)) & 0x1fffff) << 42);
+    if (seen.insert(key).second) kept.push_back(i);
+  }
+  if (kept.size() > static_cast<std::size_t>(o.max_scan_points)) {
+    std::vector<std::size_t> strided(o.max_scan_points);
+    for (int k = 0; k < o.max_scan_points; ++k) strided[k] = kept[k * kept.size() / o.max_scan_points];
+    kept.swap(strided);
+  }
+  return kept;
+}
+
+Rigid3d PoseFromJson(const nlohmann::json& j, const std::string& where) {
+  for (const char* key : {"qw", "qx", "qy", "qz", "tx", "ty", "tz"}) {
+    MAVIS_CHECK_INPUT(j.contains(key) && j[key].is_number(), "{}: missing number '{}'", where, key);
+  }
+  return {Eigen::Quaterniond(j["qw"].get<double>(), j["qx"].get<double>(), j["qy"].get<double>(), j["qz"].get<double>()),
+          Eigen::Vector3d(j["tx"].get<double>(), j["ty"].get<double>(), j["tz"].get<double>())};
+}
+
+Trajectory ToTrajectory(const std::vector<TimedPose>& poses) {
+  std::vector<double> times;
+  std::vector<Rigid3d> rigids;
+  for (const TimedPose& p : poses) {
+    if (!times.empty() && p.timestamp <= times.back()) continue;
+    times.push_back(p.timestamp);
+    rigids.push_back(p.pose);
+  }
+  return Trajectory(std::move(times), std::move(rigids));
+}
+
+}  // namespace
+
+void LocalizationOptions::Check() const {
+  eskf.Check();
+  map.Check();
+  MAVIS_CHECK_INPUT(scan_voxel > 0, "localize options: scan_voxel must be > 0 m, got {}", scan_voxel);
+  MAVIS_CHECK_INPUT(max_scan_points >= 10, "localize options: max_scan_points must be >= 10, got {}", max_scan_points);
+  MAVIS_CHECK_INPUT(min_range >= 0, "localize options: min_range must be >= 0 m, got {}", min_range);
+  MAVIS_CHECK_INPUT(min_correspondences >= 6, "localize options: min_correspondences must be >= 6, got {}",
+                    min_correspondences);
+  MAVIS_CHECK_INPUT(narrow_step_m > 0 && narrow_step_deg > 0,
+                    "localize options: narrow_step_m and narrow_step_deg must be > 0, got {} and {}", narrow_step_m,
+                    narrow_step_deg);
+  MAVIS_CHECK_INPUT(init_error_m >= 0 && init_error_deg >= 0 && init_error_deg <= 180,
+                    "localize options: init_error_m must be >= 0 and init_error_deg in [0, 180], got {} and {}",
+                    init_error_m, init_error_deg);
+  MAVIS_CHECK_INPUT(init_sigma_m > 0 && init_sigma_deg > 0 && init_sigma_velocity > 0 && init_sigma_gyro_bias > 0 &&
+                        init_sigma_accel_bias > 0,
+                    "localize options: every init_sigma_* must be > 0");
+  MAVIS_CHECK_INPUT(map_density > 0, "localize options: map_density must be > 0, got {}", map_density);
+  MAVIS_CHECK_INPUT(settle_seconds >= 0, "localize options: settle_seconds must be >= 0, got {}", settle_seconds);
+}
+
+Matrix15d InitialCovariance(const LocalizationOptions& o) {
+  Eigen::Matrix<double, 15, 1> sigma;
+  sigma.segment<3>(kThetaIdx).setConstant(o.init_sigma_deg * M_PI / 180.0);
+  sigma.segment<3>(kPosIdx).setConstant(o.init_sigma_m);
+  sigma.segment<3>(kVelIdx).setConstant(o.init_sigma_velocity);
+  sigma.segment<3>(kGyroBiasIdx).setConstant(o.init_sigma_gyro_bias);
+  sigma.segment<3>(kAccelBiasIdx).setConstant(o.init_sigma_accel_bias);
+  return sigma.array().square().matrix().asDiagonal();
+}
+
+NominalState PerturbInitialState(const NominalState& state, const LocalizationOptions& o) {
+  std::mt19937_64 rng(o.seed ^ 0x10ca1u);
+  NominalState s = state;
+  s.position += RandomUnit(rng) * o.init_error_m;
+  s.world_from_body =
+      (s.world_from_body * Eigen::Quaterniond(Eigen::AngleAxisd(o.init_error_deg * M_PI / 180.0, RandomUnit(rng))))
+          .normalized();
+  return s;
+}
+
+LocalizationResult Localize(const LocalizationOptions& options, const PlaneMap& map, const std::vector<ImuSample>& imu,
+                            const Rigid3d& body_from_lidar, double t0, const NominalState& initial,
+                            std::size_t num_scans, const std::function<LidarFrame(std::size_t)>& scan,
+                            Progress* progress) {
+  options.Check();
+  MAVIS_CHECK_INPUT(imu.size() >= 2, "localize: need at least 2 IMU samples, got {}", imu.size());
+  MAVIS_CHECK_INPUT(t0 >= imu.front().timestamp - 1e-9 && t0 < imu.back().timestamp,
+                    "localize: start time {:.3f} s is outside the IMU data [{:.3f}, {:.3f}] s", t0,
+                    imu.front().timestamp, imu.back().timestamp);
+  Eskf filter(options.eskf, initial, InitialCovariance(options));
+  ImuStepper stepper(imu, filter, t0);
+  LocalizationResult result;
+  result.body.push_back({t0, initial.Pose()});
+  std::vector<TimedPose> within;  // propagated poses since the current scan's start (de-skewing)
+  auto record = [&](double t, bool at_sample) {
+    const Rigid3d pose = filter.state().Pose();
+    if (at_sample) result.body.push_back({t, pose});
+    within.push_back({t, pose});
+  };
+  for (std::size_t k = 0; k < num_scans; ++k) {
+    const LidarFrame frame = scan(k);
+    if (progress) progress->Add();
+    if (frame.end_time <= stepper.time() || frame.end_time > stepper.end_time()) continue;
+    within.clear();
+    within.push_back({stepper.time(), filter.state().Pose()});
+    stepper.To(frame.end_time, record);
+    const std::vector<std::size_t> kept = ThinScan(frame, options);
+    // Every point in the body frame at the scan's end: body_end_from_body(t_i) · body_from_lidar · p.
+    const Rigid3d end_from_world = within.back().pose.Inverse();
+    std::vector<Eigen::Vector3d> points;
+    points.reserve(kept.size());
+    for (std::size_t i : kept) {
+      const Eigen::Vector3d in_body = body_from_lidar * frame.points[i].cast<double>();
+      if (!options.deskew || frame.times.size() != frame.size()) {
+        points.push_back(in_body);
+        continue;
+      }
+      points.push_back(end_from_world * (SampleAt(within, frame.times[i]) * in_body));
+    }
+    // Wide gate while the iterates still move (capture of an initial error), the tight one once an
+    // iterate moved less than narrow_step_m / narrow_step_deg: the final iterations are not biased
+    // by matches with the wrong surface.
+    bool first = true;
+    Rigid3d last;
+    const EskfUpdateStats stats = filter.Update(
+        [&](const Rigid3d& world_from_body) {
+          const bool settled = !first &&
+                               (world_from_body.translation - last.translation).norm() < options.narrow_step_m &&
+                               RotationAngleDeg(world_from_body.rotation, last.rotation) < options.narrow_step_deg;
+          first = false;
+          last = world_from_body;
+          MeasurementSystem sys =
+              map.Linearize(points, world_from_body, settled ? options.map.min_residual : options.map.max_residual);
+          sys.provisional = !settled;
+          return sys;
+        },
+        options.min_correspondences);
+    result.updates.push_back(stats);
+    result.body_updates.push_back({frame.end_time, filter.state().Pose()});
+    if (progress && stats.iterations > 0) {
+      progress->SetStatus(fmt::format("pts {} rms {:.3f} m it {}", stats.correspondences, stats.rms_residual,
+                                      stats.iterations));
+    }
+  }
+  stepper.To(stepper.end_time(), record);
+  result.final_state = filter.state();
+  return result;
+}
+
+nlohmann::json TrajectoryMetrics(const std::vector<TimedPose>& reference, const std::vector<TimedPose>& estimate) {
+  MAVIS_CHECK_INPUT(reference.size() == estimate.size() && !reference.empty(),
+                    "trajectory metrics: need paired non-empty trajectories, got {} and {} poses", reference.size(),
+                    estimate.size());
+  const TrajectoryError e = CompareTrajectories(reference, estimate);
+  // Rotation parts (degrees), as evo's pose_relation angle_deg.
+  double ape_rot2 = 0, ape_rot_max = 0, rpe_rot2 = 0;
+  std::vector<double> ape;
+  for (std::size_t i = 0; i < reference.size(); ++i) {
+    const double a = RotationAngleDeg(reference[i].pose.rotation, estimate[i].pose.rotation);
+    ape_rot2 += a * a;
+    ape_rot_max = std::max(ape_rot_max, a);
+    ape.push_back((reference[i].pose.translation - estimate[i].pose.translation).norm());
+    if (i + 1 < reference.size()) {
+      const Rigid3d dq = reference[i].pose.Inverse() * reference[i + 1].pose;
+      const Rigid3d dp = estimate[i].pose.Inverse() * estimate[i + 1].pose;
+      const double r = RotationAngleDeg(dq.rotation, dp.rotation);
+      rpe_rot2 += r * r;
+    }
+  }
+  // evo_ape --align: the estimate's positions moved by the best rigid fit (Umeyama without
+  // scale, via the SVD of the 3×3 cross-covariance) onto the reference, which takes out a
+  // prior map's offset from the world.
+  Eigen::Vector3d mean_src = Eigen::Vector3d::Zero(), mean_dst = Eigen::Vector3d::Zero();
+  for (std::size_t i = 0; i < reference.size(); ++i) {
+    mean_src += estimate[i].pose.translation;
+    mean_dst += reference[i].pose.translation;
+  }
+  mean_src /= static_cast<double>(reference.size());
+  mean_dst /= static_cast<double>(reference.size());
+  Eigen::Matrix3d cross = Eigen::Matrix3d::Zero();
+  for (std::size_t i = 0; i < reference.size(); ++i) {
+    cross += (reference[i].pose.translation - mean_dst) * (estimate[i].pose.translation - mean_src).transpose();
+  }
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(cross, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Vector3d signs(1, 1, (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1);
+  const Eigen::Matrix3d align = svd.matrixU() * signs.asDiagonal() * svd.matrixV().transpose();
+  double aligned2 = 0;
+  for (std::size_t i = 0; i < reference.size(); ++i) {
+    aligned2 += (align * (estimate[i].pose.translation - mean_src) + mean_dst - reference[i].pose.translation).squaredNorm();
+  }
+  const double ape_aligned = std::sqrt(aligned2 / reference.size());
+  std::nth_element(ape.begin(), ape.begin() + ape.size() / 2, ape.end());
+  const std::size_t pairs = reference.size() > 1 ? reference.size() - 1 : 1;
+  return {{"poses", reference.size()},
+          {"ape_rmse", e.ape_rmse},
+          {"ape_median", ape[ape.size() / 2]},
+          {"ape_max", e.ape_max},
+          {"ape_rmse_aligned", ape_aligned},
+          {"ape_rot_rmse_deg", std::sqrt(ape_rot2 / reference.size())},
+          {"ape_rot_max_deg", ape_rot_max},
+          {"rpe_rmse", e.rpe_rmse},
+          {"rpe_max", e.rpe_max},
+          {"rpe_rot_rmse_deg", std::sqrt(rpe_rot2 / pairs)}};
+}
+
+std::vector<Eigen::Vector3f> ReadPriorMap(const fs::path& path, double density) {
+  MAVIS_CHECK_INPUT(fs::exists(path), "--map {}: no such file or folder", path.string());
+  if (fs::is_directory(path)) {
+    MAVIS_CHECK_INPUT(fs::is_regular_file(path / "mesh.ply") && fs::is_regular_file(path / "site.json"),
+                      "--map {}: a folder must be a site (mesh.ply and site.json)", path.string());
+    MeshSamplingOptions sampling;
+    sampling.density = density;
+    return SampleSite(ReadSite(path), sampling).points;
+  }
+  return ReadCloud(path).points;
+}
+
+nlohmann::json RunLocalization(const LocalizationOptions& options, const fs::path& log_dir, const fs::path& map_path,
+                               const fs::path& out_dir) {
+  options.Check();
+  const auto wall_start = std::chrono::steady_clock::now();
+  MAVIS_CHECK_INPUT(fs::is_directory(log_dir), "--log {}: no such folder", log_dir.string());
+  MAVIS_CHECK_INPUT(fs::is_regular_file(log_dir / "imu.csv"), "--log {}: no imu.csv (capture without --no-imu)",
+                    log_dir.string());
+  const CaptureLog log = ReadCaptureLog(log_dir);
+  MAVIS_CHECK_INPUT(log.imu.size() >= 2, "{}: needs at least 2 IMU samples, got {}", (log_dir / "imu.csv").string(),
+                    log.imu.size());
+  MAVIS_CHECK_INPUT(!log.lidar.empty(), "--log {}: no LiDAR frames (lidar/*.ply; capture without --no-lidar)",
+                    log_dir.string());
+  for (std::size_t i = 1; i < log.imu.size(); ++i) {
+    MAVIS_CHECK_INPUT(log.imu[i].timestamp > log.imu[i - 1].timestamp,
+                      "{}: timestamps must increase, row {} has {} after {}", (log_dir / "imu.csv").string(), i + 2,
+                      log.imu[i].timestamp, log.imu[i - 1].timestamp);
+  }
+  Rigid3d body_from_lidar = BodyFromLidar(), body_from_cam = BodyFromForwardCamera();
+  if (fs::is_regular_file(log_dir / "rig.json")) {
+    const std::string where = (log_dir / "rig.json").string();
+    nlohmann::json rig;
+    try {
+      rig = nlohmann::json::parse(ReadTextFile(log_dir / "rig.json"));
+    } catch (const nlohmann::json::exception& e) {
+      ThrowInput("{}: not JSON: {}", where, e.what());
+    }
+    MAVIS_CHECK_INPUT(rig.contains("body_from_lidar") && rig.contains("body_from_cam"),
+                      "{}: needs body_from_lidar and body_from_cam", where);
+    body_from_lidar = PoseFromJson(rig["body_from_lidar"], where + ": body_from_lidar");
+    body_from_cam = PoseFromJson(rig["body_from_cam"], where + ": body_from_cam");
+  } else {
+    spdlog::warn("localize: {} has no rig.json, using the simulator's rig (capture/rig.h)", log_dir.string());
+  }
+  const fs::path body_gt_path = log_dir / "body_gt.tum";
+  std::vector<TimedPose> body_gt;
+  if (fs::is_regular_file(body_gt_path)) body_gt = ReadTum(body_gt_path);
+  // The initial pose: ground truth when the log has it, else poses.tum (through the rig).
+  std::vector<TimedPose> init_source = body_gt;
+  if (init_source.size() < 2) {
+    init_source.clear();
+    for (const CaptureFrame& f : log.frames) init_source.push_back({f.timestamp, f.world_from_cam * body_from_cam.Inverse()});
+  }
+  MAVIS_CHECK_INPUT(init_source.size() >= 2, "--log {}: needs body_gt.tum or at least 2 frames for the initial pose",
+                    log_dir.string());
+  const Trajectory init_traj = ToTrajectory(init_source);
+  const double t0 = std::max(init_traj.start_time(), log.imu.front().timestamp);
+  MAVIS_CHECK_INPUT(t0 < log.imu.back().timestamp, "--log {}: the IMU data ends ({:.3f} s) before the first pose ({:.3f} s)",
+                    log_dir.string(), log.imu.back().timestamp, t0);
+  NominalState initial;
+  const Rigid3d pose0 = init_traj.Sample(t0);
+  initial.world_from_body = pose0.rotation;
+  initial.position = pose0.translation;
+  initial.velocity = init_traj.Velocity(t0);
+  initial = PerturbInitialState(initial, options);
+
+  const auto map_start = std::chrono::steady_clock::now();
+  const PlaneMap map(ReadPriorMap(map_path, options.map_density), options.map);
+  const double map_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - map_start).count();
+  spdlog::info("localize: map {} points, {} planar voxels of {} m ({:.1f} s); {} IMU samples, {} LiDAR frames",
+               map.num_points(), map.num_planes(), options.map.voxel, map_seconds, log.imu.size(), log.lidar.size());
+
+  Progress progress("localize", static_cast<std::int64_t>(log.lidar.size()));
+  const auto filter_start = std::chrono::steady_clock::now();
+  const std::clock_t filter_cpu_start = std::clock();
+  const LocalizationResult result =
+      Localize(options, map, log.imu, body_from_lidar, t0, initial, log.lidar.size(),
+               [&](std::size_t k) { return ReadLidarFrame(ResolveInside(log_dir, log.lidar[k], "lidar frame")); },
+               &progress);
+  progress.Finish();
+  const double filter_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - filter_start).count();
+  // Process CPU time (all threads): on a loaded machine wall time says little.
+  const double filter_cpu_seconds = double(std::clock() - filter_cpu_start) / CLOCKS_PER_SEC;
+
+  std::size_t updated = 0, converged = 0;
+  double sum_corr = 0, sum_iter = 0, sum_rms = 0;
+  for (const EskfUpdateStats& s : result.updates) {
+    if (s.iterations == 0) continue;
+    ++updated;
+    converged += s.converged;
+    sum_corr += s.correspondences;
+    sum_iter += s.iterations;
+    sum_rms += s.rms_residual;
+  }
+  MAVIS_CHECK_INPUT(updated > 0, "localize: no LiDAR frame of {} matched the map {} (wrong map, or frames outside the IMU data)",
+                    log_dir.string(), map_path.string());
+
+  // Outputs: cameras at the frame timestamps from the causal IMU-rate estimate.
+  const Trajectory estimate = ToTrajectory(result.body);
+  std::vector<TimedPose> cams, cams_gt, cams_gt_settled, cams_settled;
+  for (const CaptureFrame& f : log.frames) {
+    if (f.timestamp < estimate.start_time() || f.timestamp > estimate.end_time()) continue;
+    const TimedPose cam{f.timestamp, estimate.Sample(f.timestamp) * body_from_cam};
+    cams.push_back(cam);
+    if (f.world_from_cam_gt) {
+      cams_gt.push_back({f.timestamp, *f.world_from_cam_gt});
+      if (f.timestamp >= t0 + options.settle_seconds) {
+        cams_settled.push_back(cam);
+        cams_gt_settled.push_back(cams_gt.back());
+      }
+    }
+  }
+  fs::create_directories(out_dir);
+  WriteTum(out_dir / "poses_eskf.tum", cams);
+  WriteTum(out_dir / "body_eskf.tum", result.body);
+
+  const double flight_seconds = result.body.back().timestamp - result.body.front().timestamp;
+  const double total_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  nlohmann::json metrics = {
+      {"log", log_dir.string()},
+      {"map", map_path.string()},
+      {"map_points", map.num_points()},
+      {"map_planes", map.num_planes()},
+      {"registration",
+       {{"scans", log.lidar.size()},
+        {"updated", updated},
+        {"skipped", log.lidar.size() - updated},  // too few matches, or outside the IMU data
+        {"converged_share", double(converged) / updated},
+        {"mean_iterations", sum_iter / updated},
+        {"mean_correspondences", sum_corr / updated},
+        {"mean_rms_residual", sum_rms / updated}}},
+      {"time",
+       {{"flight_seconds", flight_seconds},
+        {"map_seconds", map_seconds},
+        {"filter_seconds", filter_seconds},
+        {"filter_cpu_seconds", filter_cpu_seconds},
+        {"times_real_time_per_cpu", flight_seconds / std::max(filter_cpu_seconds, 1e-9)},
+        {"total_seconds", total_seconds},
+        {"times_real_time", flight_seconds / std::max(filter_seconds, 1e-9)}}},
+      {"final_bias", {{"gyro", {result.final_state.gyro_bias.x(), result.final_state.gyro_bias.y(), result.final_state.gyro_bias.z()}},
+                      {"accel", {result.final_state.accel_bias.x(), result.final_state.accel_bias.y(), result.final_state.accel_bias.z()}}}},
+      {"options", options}};
+  if (!cams_gt.empty()) {
+    metrics["cam"] = TrajectoryMetrics(cams_gt, cams);
+    if (!cams_settled.empty()) metrics["cam_settled"] = TrajectoryMetrics(cams_gt_settled, cams_settled);
+  }
+  if (!body_gt.empty()) {
+    std::vector<TimedPose> ref, est;
+    for (const TimedPose& g : body_gt) {
+      if (g.timestamp < estimate.start_time() || g.timestamp > estimate.end_time()) continue;
+      ref.push_back(g);
+      est.push_back({g.timestamp, estimate.Sample(g.timestamp)});
+    }
+    if (!ref.empty()) metrics["body"] = TrajectoryMetrics(ref, est);
+  }
+  WriteFileAtomic(out_dir / "metrics.json", metrics.dump(2) + "\n");
+  if (metrics.contains("body")) {
+    spdlog::info("localize: {:.1f} s of flight in {:.1f} s ({:.1f}x real time), body APE RMSE {:.3f} m, {:.2f} deg -> {}",
+                 flight_seconds, filter_seconds, flight_seconds / std::max(filter_seconds, 1e-9),
+                 metrics["body"]["ape_rmse"].get<double>(), metrics["body"]["ape_rot_rmse_deg"].get<double>(),
+                 out_dir.string());
+  }
+  return metrics;
+}
+
+}  // namespace mavis
