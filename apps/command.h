@@ -2,6 +2,8 @@
 #pragma once
 
 #include <functional>
+#include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -18,6 +20,9 @@ void SetupAllCommands(CLI::App& app);
 
 // Checks an option after parsing; throws InputError naming the flag. For use in callbacks.
 void RequireExisting(const std::string& path, const std::string& flag);
+
+// `count` comma-separated numbers of a flag's value such as "0.05,1"; throws InputError naming the flag.
+std::vector<double> ParseNumbers(const std::string& text, std::size_t count, const std::string& flag);
 
 }  // namespace mavis
 

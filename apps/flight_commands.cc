@@ -26,22 +26,6 @@ struct PlanCommandOptions {
   PlanOptions plan;
 };
 
-std::vector<double> ParseNumbers(const std::string& text, std::size_t count, const std::string& flag) {
-  std::vector<double> values;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    try {
-      values.push_back(std::stod(item));
-    } catch (const std::exception&) {
-      ThrowInput("{}: '{}' is not a number in '{}'", flag, item, text);
-    }
-  }
-  MAVIS_CHECK_INPUT(values.size() == count, "{}: expected {} comma-separated numbers, got '{}'", flag, count, text);
-  return values;
-}
-
-
 void RunPlan(const PlanCommandOptions& o) {
   RequireExisting(o.site, "--site");
   const fs::path instances_file = o.instances.empty() ? fs::path(o.site) / "site.json" : fs::path(o.instances);

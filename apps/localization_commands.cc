@@ -1,6 +1,5 @@
 // `mavis localize`: the onboard ESKF (IMU + LiDAR against the prior map) over a capture log.
 #include <memory>
-#include <sstream>
 
 #include <spdlog/spdlog.h>
 
@@ -18,14 +17,11 @@ struct LocalizeCommandOptions {
 
   void Check() {
     if (!init_error.empty()) {
-      std::istringstream in(init_error);
-      char comma = 0;
-      double m = -1, deg = -1;
-      in >> m >> comma >> deg;
-      MAVIS_CHECK_INPUT(in && comma == ',' && in.peek() == EOF && m >= 0 && deg >= 0,
+      const std::vector<double> error = ParseNumbers(init_error, 2, "localize: --init-error");
+      MAVIS_CHECK_INPUT(error[0] >= 0 && error[1] >= 0,
                         "localize: --init-error must be METRES,DEGREES (two numbers >= 0), got '{}'", init_error);
-      localization.init_error_m = m;
-      localization.init_error_deg = deg;
+      localization.init_error_m = error[0];
+      localization.init_error_deg = error[1];
     }
     localization.Check();
   }

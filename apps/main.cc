@@ -3,6 +3,8 @@
 #include <cstdlib>
 #include <exception>
 #include <map>
+#include <sstream>
+#include <stdexcept>
 
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
@@ -30,6 +32,23 @@ void SetupAllCommands(CLI::App& app) {
 
 void RequireExisting(const std::string& path, const std::string& flag) {
   MAVIS_CHECK_INPUT(std::filesystem::exists(path), "{}: '{}' does not exist", flag, path);
+}
+
+std::vector<double> ParseNumbers(const std::string& text, std::size_t count, const std::string& flag) {
+  std::vector<double> values;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    try {
+      std::size_t used = 0;
+      values.push_back(std::stod(item, &used));
+      if (used != item.size()) throw std::invalid_argument(item);
+    } catch (const std::exception&) {
+      ThrowInput("{}: '{}' is not a number in '{}'", flag, item, text);
+    }
+  }
+  MAVIS_CHECK_INPUT(values.size() == count, "{}: expected {} comma-separated numbers, got '{}'", flag, count, text);
+  return values;
 }
 
 }  // namespace mavis

@@ -139,6 +139,9 @@ void Setup(CLI::App& app) {
   eval->add_option("--sh-degree", ea->options.sh_degree, "SH degree to evaluate")->capture_default_str();
   eval->add_option("--background", ea->options.background, "Background colour r g b in [0, 1]")->expected(3);
   eval->add_flag("--all", ea->all_views, "Evaluate every view, not only the held-out ones");
+  eval->add_option("--align-steps", ea->options.align_steps,
+                   "Also score after aligning each view's pose to the frozen model (Adam steps; 0: off)")
+      ->capture_default_str();
   eval->callback([ea] {
     RequireExisting(ea->model, "--model");
     ea->options.Check();
@@ -147,6 +150,10 @@ void Setup(CLI::App& app) {
     const auto views = HeldOut(data, ea->options.test_every, ea->all_views);
     MAVIS_CHECK_INPUT(!views.empty(), "splat eval: no views to evaluate in {}", ea->data_path);
     nlohmann::json m = EvaluateSplat(model, views, ea->options.sh_degree, ea->options.background, {});
+    if (ea->options.align_steps > 0) {
+      const std::vector<Rigid3d> poses = AlignTestPoses(model, views, ea->options, SceneExtent(data.views));
+      m["aligned"] = EvaluateSplat(model, views, ea->options.sh_degree, ea->options.background, {}, &poses);
+    }
     m["gaussians"] = model.size();
     m["test_views"] = views.size();
     if (!ea->out.empty()) WriteFileAtomic(ea->out, m.dump(2) + "\n");

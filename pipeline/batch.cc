@@ -177,7 +177,9 @@ void AddSplat(const nlohmann::json& config, const Selected& s, const std::string
   splat.erase("downscale");
   specs->push_back({"splat/" + std::to_string(s.instance.at("id").get<int>()),
                     "splat",
-                    {{"splat", splat}, {"instance", s.instance}, {"downscale", downscale}},
+                    // The site instance (simulated flights) scores the masked PSNR from the log's
+                    // instance images; -1 (post-flight) leaves it to the log's own masks/.
+                    {{"splat", splat}, {"instance", s.instance}, {"downscale", downscale}, {"mask_instance", s.site_instance}},
                     {{"refine", refine_id}},
                     {}});
 }
@@ -237,10 +239,8 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
     nlohmann::json fly = config["fly"];
     fly["instances"] = nlohmann::json::array();
     for (const auto& s : selected) fly["instances"].push_back(s.instance.at("id"));
-    // Masks for the masked PSNR come from the simulator's instance images: one instance a flight.
-    const int mask_instance = selected.size() == 1 ? selected.front().site_instance : -1;
     specs.push_back({"plan", "plan", {{"plan", config["plan"]}}, {{"site", "site"}, {"survey", "survey"}, {"segment", "segment"}}, {}});
-    specs.push_back({"fly", "fly", {{"fly", fly}, {"mask_instance", mask_instance}},
+    specs.push_back({"fly", "fly", {{"fly", fly}},
                      {{"site", "site"}, {"survey", "survey"}, {"plan", "plan"}}, {}});
     AddTriageAndRefine(config, selected, {{{"capture", "fly"}}, {}}, simulated, "", &specs);
     for (const auto& s : selected) AddSplat(config, s, "refine", &specs);

@@ -6,7 +6,6 @@
 #include "capture/survey.h"
 #include "core/error.h"
 #include "core/fs.h"
-#include "core/image.h"
 #include "datasets/capture_log.h"
 #include "datasets/site.h"
 #include "datasets/site_generator.h"
@@ -65,25 +64,11 @@ nlohmann::json RunSegmentStage(const StageContext& ctx) {
   return RunSegment(OptionsFrom<SegmentOptions>(ctx, "segment"), map, &map, ctx.out_dir);
 }
 
-// Writes LOG/masks/<image stem>.png (255 inside `site_instance`) from the simulator's
-// ground-truth instance images, for the splat stage's masked PSNR.
-void WriteInstanceMasks(const fs::path& log_dir, int site_instance) {
-  for (const CaptureFrame& frame : ReadCaptureLog(log_dir).frames) {
-    const fs::path ids = log_dir / "gt" / fmt::format("{:06d}_instance.png", frame.id);
-    if (!fs::exists(ids)) continue;
-    const cv::Mat mask = ReadImage(ids) == site_instance + 1;  // stored as id + 1, 0 = none
-    WriteImage(log_dir / "masks" / (FrameImagePath(log_dir, frame).stem().string() + ".png"), mask);
-  }
-}
-
 nlohmann::json RunCaptureStage(const StageContext& ctx) {
   const OrbitOptions orbit = OptionsFrom<OrbitOptions>(ctx, "orbit");
   CaptureOptions capture = OptionsFrom<CaptureOptions>(ctx, "capture");
   capture.ground_truth = true;
-  const fs::path log = ctx.out_dir / "log";
-  const nlohmann::json summary = CaptureOrbit(ReadSite(SiteDir(ctx)), orbit, capture, log).ToJson();
-  WriteInstanceMasks(log, orbit.instance);
-  return summary;
+  return CaptureOrbit(ReadSite(SiteDir(ctx)), orbit, capture, ctx.out_dir / "log").ToJson();
 }
 
 nlohmann::json RunPlanStage(const StageContext& ctx) {
@@ -95,11 +80,7 @@ nlohmann::json RunFlyStage(const StageContext& ctx) {
   FlyOptions options = OptionsFrom<FlyOptions>(ctx, "fly");
   options.map = (ctx.inputs.at("survey") / "map.ply").string();
   options.capture.ground_truth = true;
-  const fs::path log = ctx.out_dir / "log";
-  nlohmann::json flight = RunFly(options, SiteDir(ctx), ctx.inputs.at("plan"), log);
-  const int mask_instance = ctx.params.value("mask_instance", -1);
-  if (mask_instance >= 0) WriteInstanceMasks(log, mask_instance);
-  return flight;
+  return RunFly(options, SiteDir(ctx), ctx.inputs.at("plan"), ctx.out_dir / "log");
 }
 
 nlohmann::json RunTriageStage(const StageContext& ctx) {
@@ -138,6 +119,7 @@ nlohmann::json RunSplatStage(const StageContext& ctx) {
   if (fs::exists(refine / "points" / (id + ".ply"))) data.points = refine / "points" / (id + ".ply");
   data.cache_dir = ctx.out_dir / "cache";
   data.downscale = ctx.params.value("downscale", 1);
+  data.mask_instance = ctx.params.value("mask_instance", -1);
   data.Check();
   const nlohmann::json metrics = TrainSplat(OptionsFrom<SplatOptions>(ctx, "splat"), LoadTrainingData(data), ctx.out_dir);
   // Decoded float images: only worth keeping within the run; the stage output stays small.
@@ -175,7 +157,7 @@ void RegisterBuiltinStages() {
     RegisterStageType({"site", 1, RunSiteStage});
     RegisterStageType({"survey", 2, RunSurveyStage});
     RegisterStageType({"segment", 3, RunSegmentStage});
-    RegisterStageType({"capture", 2, RunCaptureStage});
+    RegisterStageType({"capture", 3, RunCaptureStage});
     RegisterStageType({"plan", 2, RunPlanStage});
     RegisterStageType({"fly", 3, RunFlyStage});
     RegisterStageType({"triage", 3, RunTriageStage});

@@ -162,6 +162,8 @@ void SplatDataOptions::Check() const {
   MAVIS_CHECK_INPUT(std::filesystem::exists(data), "splat data: --data '{}' does not exist", data.string());
   MAVIS_CHECK_INPUT(!cache_dir.empty(), "splat data: cache_dir is required");
   MAVIS_CHECK_INPUT(downscale >= 1 && downscale <= 64, "splat data: downscale must be 1..64, got {}", downscale);
+  MAVIS_CHECK_INPUT(mask_instance >= -1, "splat data: mask_instance must be a site instance id or -1, got {}",
+                    mask_instance);
   MAVIS_CHECK_INPUT(points.empty() || std::filesystem::exists(points), "splat data: points file '{}' does not exist", points.string());
 }
 
@@ -229,6 +231,10 @@ TrainingData LoadTrainingData(const SplatDataOptions& o) {
         if (held_out) data.test.push_back(int(sources.size()));
         const CaptureFrame& f = *by_id[id];
         sources.push_back({SanitisedName(f.image), FrameImagePath(log_dir, f), camera, poses[id], {}, 0});
+        if (o.mask_instance >= 0) {
+          sources.back().gt_instance = log_dir / "gt" / fmt::format("{:06d}_instance.png", f.id);
+          sources.back().gt_id = o.mask_instance + 1;
+        }
       }
       if (o.points.empty() && doc.contains("points")) {
         ReadInitPoints(ResolveInside(dir.parent_path().parent_path(), doc["points"].get<std::string>(), dir.string()), -1, &data);

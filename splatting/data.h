@@ -16,6 +16,9 @@ struct SplatDataOptions {
   std::filesystem::path cache_dir;  // decoded float images, reused across runs (required)
   int downscale = 1;                // train at 1/downscale of the image size
   int instance = -1;                // capture log: only frames (and points) of this instance; -1 all
+  // View set of a simulated log: masks from the log's gt/ instance images of this site
+  // instance where masks/ has none (the masked PSNR of one instance in a multi-instance flight); -1 off.
+  int mask_instance = -1;
   void Check() const;               // throws InputError naming the field
 };
 

@@ -2,6 +2,9 @@
 // `mavis status` then lists every stage as cached.
 #include <chrono>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -25,6 +28,15 @@ TEST(Demo, SecondRunIsAllCached) {
   ASSERT_EQ(first.exit_code, 0) << first.err;
   EXPECT_NE(first.out.find("report: "), std::string::npos) << first.out;
   EXPECT_TRUE(fs::exists(work / "report"));
+  // The flown instance is scored inside its mask too (the simulator's instance images).
+  int masked = 0;
+  for (const auto& e : fs::recursive_directory_iterator(work / "splat"))
+    if (e.path().filename() == "metrics.json") {
+      std::ifstream in(e.path());
+      const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      masked += text.find("\"psnr_masked\"") != std::string::npos;
+    }
+  EXPECT_GE(masked, 1);
 
   t0 = std::chrono::steady_clock::now();
   const auto second = RunMavis("demo --work " + work.string());
