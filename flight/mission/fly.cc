@@ -104,6 +104,47 @@ PlanFile ReadPlanFile(const fs::path& plan_dir, const Site& site) {
   return plan;
 }
 
+// Distance from `p` to the nearest blocked voxel (metres, searched up to 0.5 m; 0 when `p` is blocked).
+double VoxelClearance(const VoxelMap& map, const Eigen::Vector3d& p) {
+  const double r = map.resolution();
+  const int k = static_cast<int>(std::ceil(0.5 / r));
+  double best = 0.5;
+  for (int x = -k; x <= k; ++x)
+    for (int y = -k; y <= k; ++y)
+      for (int z = -k; z <= k; ++z) {
+        const double d = r * std::sqrt(static_cast<double>(x * x + y * y + z * z));
+        if (d < best && map.Blocked(Eigen::Vector3d(p + r * Eigen::Vector3d(x, y, z)))) best = d;
+      }
+  return best;
+}
+
+// A rest-to-rest spline along the polyline `points` (collinear control points on each straight piece,
+// so the curve stays on the polyline), its Δt stretched until velocity, acceleration and jerk are
+// within the limits. The fallback for scan legs the optimiser fails on: short legs between points one
+// voxel from the inflation, where its curve grazes a corner the straight line misses.
+UniformBspline PolylineSpline(const std::vector<Eigen::Vector3d>& points, const TrajectoryOptions& o) {
+  const double spacing = 0.1;
+  std::vector<Eigen::Vector3d> q(3, points.front());
+  for (std::size_t i = 1; i < points.size(); ++i) {
+    const Eigen::Vector3d& a = points[i - 1];
+    const Eigen::Vector3d& b = points[i];
+    const int k = std::max(1, static_cast<int>(std::ceil((b - a).norm() / spacing)));
+    for (int j = 1; j <= k; ++j) q.push_back(a + (b - a) * (static_cast<double>(j) / k));
+    if (i + 1 < points.size()) q.push_back(b);  // a corner: the curve comes to rest on it
+  }
+  q.push_back(points.back());
+  q.push_back(points.back());
+  double dt = spacing / o.max_velocity;
+  for (int k = 0; k < 8; ++k) {
+    const Eigen::Vector3d m = UniformBspline(q, dt).MaxDerivatives();
+    const double ratio = std::max({m[0] / o.max_velocity, std::sqrt(m[1] / o.max_acceleration),
+                                   std::cbrt(m[2] / o.max_jerk)});
+    if (ratio <= 1.0) break;
+    dt *= ratio * 1.01;
+  }
+  return UniformBspline(q, dt);
+}
+
 // The yaw that points the camera at the instance from `p`: columns, the axis; walls, −normal.
 double FacingYaw(const SiteInstance& instance, const Eigen::Vector3d& p) {
   if (instance.label == Label::kWall) return std::atan2(-instance.normal.y(), -instance.normal.x());
@@ -512,14 +553,41 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
     // (its smoothness cost pulls the rows together) and loses coverage.
     UniformBspline spline;
     TrajectoryStats stats;
-    int legs_failed = 0;
+    int legs_failed = 0, legs_fallback = 0;
+    nlohmann::json failed_legs = nlohmann::json::array();
     for (const Eigen::Vector3d& w : waypoints) {
       TrajectoryStart s;
       s.position = sim.end();
       const bool leg_ok = scan_planner.PlanToGoal(world, s, w, &spline, &stats);
       scan_log.Add(leg_ok, stats, scan_options);
-      if (leg_ok) sim.Fly(spline, facing, 0.1);
-      else ++legs_failed;
+      if (leg_ok) {
+        sim.Fly(spline, facing, 0.1);
+        continue;
+      }
+      // The optimiser failed: the straight line when it is free, else the A* route (line-of-sight
+      // shortcut), flown as a rest-to-rest polyline at scan speed.
+      std::vector<Eigen::Vector3d> line{s.position, w};
+      const bool straight_blocked = world.SegmentBlocked(s.position, w);
+      if (straight_blocked) {
+        const AStarResult route = astar.Search(world, s.position, w);
+        line = route.found ? ShortcutPath(world, route.path) : std::vector<Eigen::Vector3d>{};
+      }
+      failed_legs.push_back({{"from", {s.position.x(), s.position.y(), s.position.z()}},
+                             {"to", {w.x(), w.y(), w.z()}},
+                             {"length", (w - s.position).norm()},
+                             {"straight_blocked", straight_blocked},
+                             {"clearance_from", VoxelClearance(world, s.position)},
+                             {"clearance_to", VoxelClearance(world, w)},
+                             {"rebounds", stats.rebounds},
+                             {"astar_expansions", stats.astar_expansions},
+                             {"fallback", !line.empty()}});
+      spdlog::debug("fly: instance {}: optimiser failed on a scan leg: {}", inst.id, failed_legs.back().dump());
+      if (!line.empty()) {
+        sim.Fly(PolylineSpline(line, scan_options), facing, 0.1);
+        ++legs_fallback;
+      } else {
+        ++legs_failed;
+      }
     }
     const double scan_end = sim.time();
     scan_lidar(scan_first_sample, options.scan_lidar_period);
@@ -527,6 +595,7 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
     scan_spans.emplace_back(scan_begin, scan_end);
     ij["scanned"] = true;
     ij["scan"] = {{"start", scan_begin}, {"end", scan_end}, {"legs", waypoints.size()}, {"legs_failed", legs_failed},
+                  {"legs_fallback", legs_fallback}, {"failed_legs", failed_legs},
                   {"length", path.Length()}};
     instances_json.push_back(ij);
     progress.Add();

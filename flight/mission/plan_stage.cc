@@ -18,6 +18,7 @@ namespace mavis {
 
 void PlanOptions::Check() const {
   scan.Check();
+  hidden_views.Check();
   MAVIS_CHECK_INPUT(resolution > 0, "plan: resolution must be positive, got {}", resolution);
   MAVIS_CHECK_INPUT(inflation >= 0, "plan: inflation must be >= 0, got {}", inflation);
   MAVIS_CHECK_INPUT(transit_speed > 0 && scan_speed > 0, "plan: transit_speed and scan_speed must be positive ({}, {})",
@@ -76,7 +77,16 @@ MissionPlan PlanMission(const std::vector<SiteInstance>& instances, const Camera
       if (from.norm() > 1e-6)
         p.path = ColumnSpiral(p.instance, camera, plan.h_min, plan.h_max, options.scan, std::atan2(from.y(), from.x()));
     }
-    if (world.size() > 0) CheckAndReplan(world, &p.path, &astar, {}, &p.replan_moved, &p.replan_dropped);
+    if (world.size() > 0) {
+      CheckAndReplan(world, &p.path, &astar, {}, &p.replan_moved, &p.replan_dropped);
+      const auto it = instance_points.find(p.instance.id);
+      if (p.instance.label == Label::kWall && it != instance_points.end() && !p.path.waypoints.empty()) {
+        p.hidden_views = AddHiddenViews(world, p.instance, it->second, plan.fov, plan.h_min, plan.h_max, &p.path,
+                                        options.hidden_views, &p.hidden_samples, &p.hidden_recovered);
+        // The new views are free; their legs may need detours.
+        if (p.hidden_views > 0) CheckAndReplan(world, &p.path, &astar);
+      }
+    }
     if (p.path.waypoints.empty()) continue;
     const Eigen::Vector3d entry = p.path.waypoints.front().position;
     p.transit = {at, entry};
@@ -144,6 +154,8 @@ nlohmann::json PlanToJson(const MissionPlan& plan, const Camera& camera, const P
                      {"transit_length", p.transit_length},
                      {"transit_found", p.transit_found},
                      {"check_and_replan", {{"moved", p.replan_moved}, {"dropped", p.replan_dropped}}},
+                     {"hidden_views", {{"added", p.hidden_views}, {"hidden_samples", p.hidden_samples},
+                                       {"recovered", p.hidden_recovered}}},
                      {"transit", transit},
                      {"instance", InstanceToJson(p.instance)}});
   }

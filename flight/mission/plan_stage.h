@@ -12,6 +12,7 @@
 #include "core/camera.h"
 #include "datasets/point_cloud.h"
 #include "datasets/site.h"
+#include "flight/planning/exploration.h"
 #include "flight/planning/scan_path.h"
 #include "flight/planning/trajectory_optimizer.h"
 
@@ -25,6 +26,8 @@ struct PlanOptions {
   double scan_speed = 0.5;      // m/s along scan paths (sets the TUM timestamps)
   bool has_start = false;       // false: start at the first instance's entry
   Eigen::Vector3d start = Eigen::Vector3d::Zero();
+  // Walls: views added where clutter hides cells from the sweep (max_views 0: none).
+  HiddenViewOptions hidden_views;
   void Check() const;
 };
 
@@ -45,6 +48,8 @@ struct InstancePlan {
   double transit_length = 0.0;
   bool transit_found = true;
   int replan_moved = 0, replan_dropped = 0;  // blocked waypoints Check&Replan moved / dropped
+  // Walls: views AddHiddenViews added, face samples the sweep did not see, and those the new views see.
+  int hidden_views = 0, hidden_samples = 0, hidden_recovered = 0;
 };
 
 struct MissionPlan {

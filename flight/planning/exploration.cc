@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 
 #include "core/error.h"
 
@@ -19,9 +20,33 @@ Eigen::Vector3d HorizontalNormal(const SiteInstance& wall) {
   return n.normalized();
 }
 
-// The free candidate nearest to a blocked waypoint (see ReplanOptions), false when none is.
+// Free with one voxel of clearance along each axis, so legs to and from `p` do not graze the inflation.
+bool Roomy(const VoxelMap& map, const Eigen::Vector3d& p) {
+  if (map.Blocked(p)) return false;
+  for (int axis = 0; axis < 3; ++axis)
+    for (double sign : {-1.0, 1.0})
+      if (map.Blocked(Eigen::Vector3d(p + sign * map.resolution() * Eigen::Vector3d::Unit(axis)))) return false;
+  return true;
+}
+
+// Reachable from the path: a straight free line to one of the `k` anchors nearest to `p` (a free voxel
+// behind a wall, outside the building or in a closed pocket is not; no anchors: not checked).
+bool LinkedToPath(const VoxelMap& map, const Eigen::Vector3d& p, const std::vector<Eigen::Vector3d>& anchors,
+                  std::size_t k = 3) {
+  if (anchors.empty()) return true;
+  std::vector<std::pair<double, std::size_t>> near;
+  for (std::size_t i = 0; i < anchors.size(); ++i) near.emplace_back((anchors[i] - p).squaredNorm(), i);
+  k = std::min(k, near.size());
+  std::partial_sort(near.begin(), near.begin() + k, near.end());
+  for (std::size_t i = 0; i < k; ++i)
+    if (!map.SegmentBlocked(p, anchors[near[i].second])) return true;
+  return false;
+}
+
+// The free candidate nearest to a blocked waypoint (see ReplanOptions) that is linked to the path's free
+// waypoints (`anchors`), false when none is.
 bool RelocateWaypoint(const VoxelMap& map, const ScanPath& path, double z_lo, double z_hi,
-                      const ReplanOptions& o, ScanWaypoint* w) {
+                      const std::vector<Eigen::Vector3d>& anchors, const ReplanOptions& o, ScanWaypoint* w) {
   const double d = path.distance;
   if (d <= 0) return false;
   const Eigen::Vector3d view(std::cos(w->yaw), std::sin(w->yaw), 0.0), side(-view.y(), view.x(), 0.0);
@@ -39,19 +64,13 @@ bool RelocateWaypoint(const VoxelMap& map, const ScanPath& path, double z_lo, do
         const double cost = ca * ca + cb * cb + cc * cc;
         if (cost >= best_cost) continue;
         const Eigen::Vector3d p = w->position + o.step * (a * view + b * side + c * Eigen::Vector3d::UnitZ());
-        if (p.z() < z_lo - 1e-9 || p.z() > z_hi + 1e-9 || map.Blocked(p)) continue;
-        // One voxel of clearance, so legs between moved neighbours do not graze the inflation.
-        bool roomy = true;
-        for (int axis = 0; axis < 3 && roomy; ++axis)
-          for (double sign : {-1.0, 1.0})
-            roomy = roomy && !map.Blocked(Eigen::Vector3d(p + sign * map.resolution() * Eigen::Vector3d::Unit(axis)));
-        if (!roomy) continue;
+        if (p.z() < z_lo - 1e-9 || p.z() > z_hi + 1e-9 || !Roomy(map, p)) continue;
         // The view must not start into clutter: no occupied voxel on the first half of the axis.
         const double reach = 0.5 * (d - o.step * a);
         bool clear = true;
         for (double t = map.resolution(); t < reach && clear; t += 0.5 * map.resolution())
           clear = map.Get(Eigen::Vector3d(p + t * view)) != VoxelState::kOccupied;
-        if (!clear) continue;
+        if (!clear || !LinkedToPath(map, p, anchors)) continue;
         best_cost = cost;
         best = p;
       }
@@ -149,14 +168,19 @@ bool CheckAndReplan(const VoxelMap& map, ScanPath* path, AStar* astar, const Rep
     z_lo = std::min(z_lo, w.position.z());
     z_hi = std::max(z_hi, w.position.z());
   }
+  std::vector<Eigen::Vector3d> anchors;
+  for (const ScanWaypoint& w : path->waypoints)
+    if (Roomy(map, w.position)) anchors.push_back(w.position);
   int n_moved = 0, n_dropped = 0;
   std::vector<ScanWaypoint> kept;
   for (ScanWaypoint w : path->waypoints) {
-    if (!map.Blocked(w.position)) {
+    if (Roomy(map, w.position)) {
       kept.push_back(w);
-    } else if (RelocateWaypoint(map, *path, z_lo, z_hi, options, &w)) {
+    } else if (RelocateWaypoint(map, *path, z_lo, z_hi, anchors, options, &w)) {
       kept.push_back(w);
       ++n_moved;
+    } else if (!map.Blocked(w.position)) {
+      kept.push_back(w);  // free but tight, and no roomier place nearby
     } else {
       ++n_dropped;
     }
@@ -183,6 +207,129 @@ bool CheckAndReplan(const VoxelMap& map, ScanPath* path, AStar* astar, const Rep
   }
   path->waypoints = std::move(out);
   return ok;
+}
+
+void HiddenViewOptions::Check() const {
+  MAVIS_CHECK_INPUT(cell > 0 && step > 0 && leg_step > 0, "hidden views: cell, step and leg_step must be positive");
+  MAVIS_CHECK_INPUT(min_depth > 0 && max_depth > min_depth && seen_depth > 0,
+                    "hidden views: need 0 < min_depth < max_depth and seen_depth > 0, got {}, {} and {}", min_depth,
+                    max_depth, seen_depth);
+  MAVIS_CHECK_INPUT(fov_share > 0 && fov_share <= 1, "hidden views: fov_share must be in (0, 1], got {}", fov_share);
+  MAVIS_CHECK_INPUT(min_gain >= 1 && max_views >= 0, "hidden views: need min_gain >= 1 and max_views >= 0");
+}
+
+int AddHiddenViews(const VoxelMap& map, const SiteInstance& wall, const std::vector<Eigen::Vector3d>& points,
+                   const CameraFov& fov, double h_min, double h_max, ScanPath* path, const HiddenViewOptions& o,
+                   int* hidden, int* recovered) {
+  o.Check();
+  if (hidden) *hidden = 0;
+  if (recovered) *recovered = 0;
+  const double d = path->distance;
+  if (points.empty() || path->waypoints.empty() || d <= 0 || o.max_views == 0) return 0;
+  const Eigen::Vector3d n = HorizontalNormal(wall), u(-n.y(), n.x(), 0.0);
+  const double yaw = std::atan2(-n.y(), -n.x());
+  const double tx_full = std::tan(0.5 * fov.theta_x), ty_full = std::tan(0.5 * fov.theta_y);
+  const double tx = o.fov_share * tx_full, ty = o.fov_share * ty_full;
+  const double r = map.resolution();
+  // Front-face samples, one per cell of (u, z).
+  double front = -std::numeric_limits<double>::infinity();
+  for (const Eigen::Vector3d& p : points) front = std::max(front, n.dot(p));
+  std::map<std::pair<long, long>, Eigen::Vector3d> cells;
+  for (const Eigen::Vector3d& p : points)
+    if (n.dot(p) > front - 0.5 * r)
+      cells.emplace(std::make_pair(std::lround(u.dot(p) / o.cell), std::lround(p.z() / o.cell)), p);
+  // Level camera at `c` facing −n sees `s`: in the field of view, within the depth limit, no occupied voxel
+  // on the ray short of the last voxel before the face (the grid is not aligned with the face, so the wall's
+  // voxels reach up to one voxel in front of it).
+  // The path's own views count with the fly stage's limits (whole image, seen_depth·D), new ones must see
+  // with a margin (fov_share, max_depth·D).
+  const double max_depth = o.max_depth * d;
+  auto sees = [&](const Eigen::Vector3d& c, const Eigen::Vector3d& s, bool strict) {
+    const Eigen::Vector3d v = s - c;
+    const double depth = -n.dot(v), ax = strict ? tx : tx_full, ay = strict ? ty : ty_full;
+    if (depth < 0.05 || depth > (strict ? max_depth : o.seen_depth * d) || std::abs(u.dot(v)) > ax * depth ||
+        std::abs(v.z()) > ay * depth)
+      return false;
+    const double length = v.norm();
+    const int steps = static_cast<int>(std::ceil(length / (0.5 * r)));
+    for (int i = 1; i < steps; ++i) {
+      const Eigen::Vector3d q = c + v * (static_cast<double>(i) / steps);
+      if (n.dot(q) - front < 1.05 * r) break;  // voxels this close may hold the face itself
+      if (map.Get(q) == VoxelState::kOccupied) return false;
+    }
+    return true;
+  };
+  // The path's views: waypoints and points along its legs.
+  std::vector<Eigen::Vector3d> views;
+  for (std::size_t i = 0; i < path->waypoints.size(); ++i) {
+    const Eigen::Vector3d& a = path->waypoints[i].position;
+    views.push_back(a);
+    if (i + 1 == path->waypoints.size()) break;
+    const Eigen::Vector3d& b = path->waypoints[i + 1].position;
+    const int k = static_cast<int>((b - a).norm() / o.leg_step);
+    for (int j = 1; j <= k; ++j) views.push_back(a + (b - a) * (static_cast<double>(j) / (k + 1)));
+  }
+  std::vector<Eigen::Vector3d> unseen;
+  for (const auto& [key, s] : cells) {
+    bool seen = false;
+    for (const Eigen::Vector3d& c : views)
+      if (sees(c, s, false)) { seen = true; break; }
+    if (!seen) unseen.push_back(s);
+  }
+  if (hidden) *hidden = static_cast<int>(unseen.size());
+  if (unseen.empty()) return 0;
+  std::vector<Eigen::Vector3d> anchors;
+  for (const ScanWaypoint& w : path->waypoints) anchors.push_back(w.position);
+  // Candidates on a lattice in front of the wall over the unseen samples' extent, with what each sees.
+  double u_lo = std::numeric_limits<double>::infinity(), u_hi = -u_lo;
+  for (const Eigen::Vector3d& s : unseen) u_lo = std::min(u_lo, u.dot(s)), u_hi = std::max(u_hi, u.dot(s));
+  const double reach = tx * max_depth;
+  std::vector<Eigen::Vector3d> candidates;
+  std::vector<std::vector<int>> covers;
+  for (double a = o.min_depth * d; a <= max_depth + 1e-9; a += o.step)
+    for (double b = u_lo - reach; b <= u_hi + reach + 1e-9; b += o.step)
+      for (double z = h_min; z <= h_max + 1e-9; z += o.step) {
+        const Eigen::Vector3d c = (front + a) * n + b * u + z * Eigen::Vector3d::UnitZ();
+        std::vector<int> seen;
+        for (int i = 0; i < static_cast<int>(unseen.size()); ++i)
+          if (sees(c, unseen[i], true)) seen.push_back(i);
+        if (static_cast<int>(seen.size()) < o.min_gain || !Roomy(map, c) || !LinkedToPath(map, c, anchors)) continue;
+        candidates.push_back(c);
+        covers.push_back(std::move(seen));
+      }
+  // Greedy set cover; ties go to the candidate nearest the nominal distance D.
+  std::vector<bool> covered(unseen.size(), false);
+  int added = 0, n_recovered = 0;
+  while (added < o.max_views) {
+    int best = -1, best_gain = o.min_gain - 1;
+    double best_off = std::numeric_limits<double>::infinity();
+    for (int k = 0; k < static_cast<int>(candidates.size()); ++k) {
+      int gain = 0;
+      for (int i : covers[k]) gain += !covered[i];
+      const double off = std::abs(n.dot(candidates[k]) - front - d);
+      if (gain > best_gain || (gain == best_gain && best >= 0 && off < best_off)) {
+        best = k, best_gain = gain, best_off = off;
+      }
+    }
+    if (best < 0) break;
+    for (int i : covers[best]) covered[i] = true;
+    n_recovered += best_gain;
+    // Cheapest insertion: before the first waypoint, between two, or after the last.
+    std::vector<ScanWaypoint>& w = path->waypoints;
+    const Eigen::Vector3d& c = candidates[best];
+    std::size_t at = 0;
+    double cost = (c - w.front().position).norm();
+    for (std::size_t i = 0; i + 1 < w.size(); ++i) {
+      const double extra = (c - w[i].position).norm() + (w[i + 1].position - c).norm() -
+                           (w[i + 1].position - w[i].position).norm();
+      if (extra < cost) cost = extra, at = i + 1;
+    }
+    if ((c - w.back().position).norm() < cost) at = w.size();
+    w.insert(w.begin() + static_cast<std::ptrdiff_t>(at), ScanWaypoint{c, yaw});
+    ++added;
+  }
+  if (recovered) *recovered = n_recovered;
+  return added;
 }
 
 }  // namespace mavis

@@ -29,6 +29,17 @@ VoxelMap Room() {
   return BuildWorldModel(pts, 0.1, 0.0);
 }
 
+// A 6 x 0.2 x 4 m wall instance whose free side is −y.
+SiteInstance WallFacingMinusY(const Eigen::Vector3d& centre) {
+  SiteInstance wall;
+  wall.id = 201;
+  wall.label = Label::kWall;
+  wall.centre = centre;
+  wall.normal = Eigen::Vector3d(0, -1, 0);
+  wall.size = Eigen::Vector3d(6, 0.2, 4);
+  return wall;
+}
+
 // A LiDAR in the room: rays on a sphere, marched against the true occupancy.
 std::vector<Eigen::Vector3d> Scan(const VoxelMap& truth, const Eigen::Vector3d& origin) {
   std::vector<Eigen::Vector3d> returns;
@@ -73,12 +84,7 @@ TEST(Exploration, RateRisesAboveTauAfterVisitingTheGoals) {
 }
 
 TEST(Exploration, WallGoalsLieOnTheFreeSide) {
-  SiteInstance wall;
-  wall.id = 201;
-  wall.label = Label::kWall;
-  wall.centre = Eigen::Vector3d(0, 4, 2);
-  wall.normal = Eigen::Vector3d(0, -1, 0);
-  wall.size = Eigen::Vector3d(6, 0.2, 4);
+  const SiteInstance wall = WallFacingMinusY(Eigen::Vector3d(0, 4, 2));
   ExplorationOptions options;
   for (int attempt = 0; attempt < 3; ++attempt)
     for (const auto& g : ExplorationGoals(wall, 1.5, 0.8, 3.2, attempt, options)) EXPECT_LT(g.y(), 4 - 0.1 - 1.5);
@@ -136,6 +142,75 @@ TEST(Exploration, CheckAndReplanMovesBlockedWaypointsAndDropsBuriedOnes) {
   EXPECT_GE(offset.y(), -options.max_farther * path.distance - 1e-9);
   EXPECT_LE(offset.y(), options.max_closer * path.distance + 1e-9);
   for (const ScanWaypoint& w : path.waypoints) EXPECT_FALSE(map.Blocked(w.position));
+}
+
+TEST(Exploration, CheckAndReplanDoesNotMoveWaypointsThroughAWall) {
+  // A row along x in front of y = 0 ends at a partition (plane x = 6.3): the last waypoint sits just
+  // behind it. The nearest free place lies on the far side; the reachable one is back on the row's side.
+  ScanPath path;
+  path.distance = 1.5;
+  path.footprint = {3.0, 1.5};
+  for (int i = 0; i < 4; ++i) path.waypoints.push_back({Eigen::Vector3d(1.5 * i, -1.5, 1.5), M_PI / 2});
+  path.waypoints.push_back({Eigen::Vector3d(6.4, -1.5, 1.5), M_PI / 2});
+  std::vector<Eigen::Vector3d> pts;
+  for (int j = -40; j <= 10; ++j)
+    for (int k = 0; k <= 30; ++k) pts.emplace_back(6.3, 0.1 * j, 0.1 * k);
+  const VoxelMap map = BuildWorldModel(pts, 0.1, 0.3);
+  ASSERT_TRUE(map.Blocked(path.waypoints.back().position));
+  AStar astar;
+  int moved = -1, dropped = -1;
+  ASSERT_TRUE(CheckAndReplan(map, &path, &astar, {}, &moved, &dropped));
+  EXPECT_EQ(moved, 1);
+  EXPECT_EQ(dropped, 0);
+  EXPECT_LT(path.waypoints.back().position.x(), 6.3);
+}
+
+TEST(Exploration, HiddenViewsSeeBehindClutterInFrontOfAWall) {
+  // Wall face y = 0 (free side y < 0), 6 x 4 m; a 0.2 m high bar 0.3 m in front of it at z 2.4-2.6; the
+  // path is one row at the bar's height, so the bar hides a strip of the face.
+  const SiteInstance wall = WallFacingMinusY(Eigen::Vector3d(3, 0.1, 2));
+  std::vector<Eigen::Vector3d> face, pts;
+  for (int i = 0; i <= 60; ++i)
+    for (int k = 0; k <= 40; ++k) face.emplace_back(0.1 * i, 0.0, 0.1 * k);
+  pts = face;
+  for (int i = 5; i <= 55; ++i)
+    for (double z : {2.45, 2.55}) pts.emplace_back(0.1 * i, -0.3, z);
+  const VoxelMap map = BuildWorldModel(pts, 0.1, 0.3);
+  const Camera camera = Camera::Pinhole(1280, 960, 900, 900, 640, 480);
+  ScanPath path;
+  path.instance = wall.id;
+  path.distance = 1.5;
+  const CameraFov fov = FovFromIntrinsics(camera);
+  path.footprint = FootprintAt(fov, path.distance);
+  for (int i = 0; i <= 4; ++i) path.waypoints.push_back({Eigen::Vector3d(1 + 1.0 * i, -1.5, 2.5), M_PI / 2});
+  const Eigen::Vector3d first = path.waypoints.front().position;
+  HiddenViewOptions options;
+  int hidden = 0, recovered = 0;
+  const int added = AddHiddenViews(map, wall, face, fov, 0.8, 3.2, &path, options, &hidden, &recovered);
+  EXPECT_GT(hidden, 0);
+  EXPECT_GE(added, 1);
+  EXPECT_GT(recovered, 0);
+  EXPECT_LE(recovered, hidden);
+  EXPECT_EQ(path.waypoints.size(), 5u + added);
+  for (const ScanWaypoint& w : path.waypoints) {
+    EXPECT_FALSE(map.Blocked(w.position));
+    EXPECT_GE(w.position.z(), 0.8 - 1e-9);
+    EXPECT_LE(w.position.z(), 3.2 + 1e-9);
+    EXPECT_LE(-w.position.y(), options.max_depth * path.distance + 1e-9);
+    EXPECT_NEAR(w.yaw, M_PI / 2, 1e-9);
+  }
+  // Without the bar the row sees the strip of the face in front of it whole: no view is added.
+  std::vector<Eigen::Vector3d> strip;
+  for (const Eigen::Vector3d& p : face)
+    if (p.x() >= 1 && p.x() <= 5 && p.z() >= 2.0 && p.z() <= 3.0) strip.push_back(p);
+  ScanPath plain = path;
+  plain.waypoints.resize(0);
+  for (int i = 0; i <= 4; ++i) plain.waypoints.push_back({Eigen::Vector3d(1 + 1.0 * i, -1.5, 2.5), M_PI / 2});
+  const VoxelMap bare = BuildWorldModel(face, 0.1, 0.3);
+  EXPECT_EQ(AddHiddenViews(bare, wall, strip, fov, 0.8, 3.2, &plain, options, &hidden, &recovered), 0);
+  EXPECT_EQ(hidden, 0);
+  EXPECT_EQ(plain.waypoints.size(), 5u);
+  EXPECT_LT((plain.waypoints.front().position - first).norm(), 1e-12);
 }
 
 }  // namespace
