@@ -24,6 +24,9 @@ void AddDataOptions(CLI::App* cmd, SplatArgs* a) {
   cmd->add_option("--downscale", a->data.downscale, "Train at 1/N of the image size")->capture_default_str();
   cmd->add_option("--instance", a->data.instance, "Capture log: only frames and points of this instance (-1: all)")
       ->capture_default_str();
+  cmd->add_option("--mask-instance", a->data.mask_instance,
+                  "View set of a simulated log: masked PSNR inside this site instance (its gt/ images; -1: masks/ only)")
+      ->capture_default_str();
   cmd->add_option("--cache", a->cache, "Folder of decoded images reused across runs (default OUT/cache)");
 }
 

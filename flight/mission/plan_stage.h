@@ -34,8 +34,11 @@ struct PlanOptions {
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ScanPathOptions, gsd_mm_per_px, shooting_distance, min_distance,
                                                 max_distance, overlap_turns, overlap_strips, ground_margin, roof_margin,
                                                 min_waypoints_per_turn, level_ends, edge_stretch, edge_margin)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(HiddenViewOptions, cell, step, leg_step, min_depth, max_depth,
+                                                seen_depth, fov_share, min_gain, max_views)
 // A batch config's plan options (a start point is a command-line option only).
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PlanOptions, scan, resolution, inflation, transit_speed, scan_speed)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PlanOptions, scan, resolution, inflation, transit_speed, scan_speed,
+                                                hidden_views)
 
 // The camera scan paths are planned for unless told otherwise (W, H, fx, fy, cx, cy); the
 // flight renders it scaled by FlyOptions::camera_scale.
