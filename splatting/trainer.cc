@@ -57,6 +57,12 @@ void SplatOptions::Check() const {
   MAVIS_CHECK_INPUT(resolution_levels >= 0 && resolution_levels <= 4, "splat options: resolution_levels must be 0..4, got {}", resolution_levels);
   MAVIS_CHECK_INPUT(resolution_until >= 0 && resolution_until <= 1, "splat options: resolution_until must be in [0, 1], got {}", resolution_until);
   MAVIS_CHECK_INPUT(sh_rest_every >= 1, "splat options: sh_rest_every must be >= 1, got {}", sh_rest_every);
+  MAVIS_CHECK_INPUT(batch_views >= 1 && batch_views <= 64, "splat options: batch_views must be 1..64, got {}", batch_views);
+  // Densification, resets and checkpoints fall between Adam steps, so a batch never straddles them.
+  for (const auto& [value, name] : {std::pair{densify_every, "densify_every"}, {opacity_reset_every, "opacity_reset_every"},
+                                    {checkpoint_every, "checkpoint_every"}, {halt_after, "halt_after"}})
+    MAVIS_CHECK_INPUT(value % batch_views == 0, "splat options: {} ({}) must be a multiple of batch_views ({})", name,
+                      value, batch_views);
   MAVIS_CHECK_INPUT(pose_from >= 1, "splat options: pose_from must be >= 1, got {}", pose_from);
   positive(lr_pose_translation, "lr_pose_translation");
   positive(lr_pose_rotation, "lr_pose_rotation");
@@ -562,12 +568,18 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
     const float loss = PhotometricLoss(image.data(), target.data(), w, h, float(options.lambda_dssim), &ssim_ws, dl.data());
     // Higher-order SH only every sh_rest_every iterations (and not at all at degree 0): the
     // other steps skip their gradient, its zeroing and their Adam update.
-    const bool rest_step = degree > 0 && it % options.sh_rest_every == 0;
-    const std::size_t n = state.model.size();
-    grads.ForEachGroup([&](std::vector<float>& g, int k) {
-      if (&g == &grads.sh_rest && !rest_step) g.clear();
-      else g.assign(n * k, 0.0f);
-    });
+    // With batch_views > 1 the gradients of a batch's views add up (the backward accumulates),
+    // so they are zeroed, and the SH-rest choice made, at a batch's first view.
+    const int batch = options.batch_views;
+    const bool batch_start = (it - 1) % batch == 0, batch_end = it % batch == 0 || it == last;
+    if (batch_start) {
+      const bool rest_step = degree > 0 && ((it - 1) / batch + 1) % options.sh_rest_every == 0;
+      const std::size_t n = state.model.size();
+      grads.ForEachGroup([&](std::vector<float>& g, int k) {
+        if (&g == &grads.sh_rest && !rest_step) g.clear();
+        else g.assign(n * k, 0.0f);
+      });
+    }
     float dl_dpose[6];
     RasterizeBackward(state.model, camera, dl.data(), &raster, &grads, pose_step ? dl_dpose : nullptr);
     if (pose_step) {  // learning rates decay exponentially to a tenth over the run
@@ -577,8 +589,15 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
     if (it <= options.densify_until) state.stats.Add(raster);
     const double t = double(it - 1) / std::max(1, options.iterations - 1);
     const double lr_pos = std::exp((1 - t) * std::log(options.lr_position) + t * std::log(options.lr_position_final)) * extent;
-    state.adam.Step({lr_pos, options.lr_scale, options.lr_rotation, options.lr_opacity, options.lr_sh_dc, options.lr_sh_rest},
-                    grads, &state.model);
+    if (batch_end) {
+      const int views = (it - 1) % batch + 1;
+      if (views > 1)
+        grads.ForEachGroup([&](std::vector<float>& g, int) {
+          for (float& x : g) x /= float(views);
+        });
+      state.adam.Step({lr_pos, options.lr_scale, options.lr_rotation, options.lr_opacity, options.lr_sh_dc, options.lr_sh_rest},
+                      grads, &state.model);
+    }
     if (it <= options.densify_until && it > options.densify_from && it % options.densify_every == 0) {
       const DensifyResult r = DensifyAndPrune(density, extent, options.opacity_reset_every > 0 && it > options.opacity_reset_every,
                                               &rng, &state.model, &state.adam, &state.stats);

@@ -50,6 +50,9 @@ struct SplatOptions {
   int resolution_levels = 2;
   double resolution_until = 0.5;
   int sh_rest_every = 4;             // step the higher-order SH every N iterations (others skip their backward and Adam)
+  // Views whose gradients are averaged into one Adam step (1: a step per view). densify_every,
+  // opacity_reset_every, checkpoint_every and halt_after must be multiples of it.
+  int batch_views = 1;
   // Per-training-view pose correction (Adam on a left se(3) perturbation of each view's pose).
   bool optimize_poses = false;
   int pose_from = 500;               // start correcting poses at this iteration (the model must exist first)
@@ -70,7 +73,7 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(SplatOptions, iterations, sh_deg
                                                 densify_grad_threshold, percent_dense, min_opacity, opacity_reset_every,
                                                 max_gaussians, background, random_init, seed, test_every,
                                                 checkpoint_every, halt_after, resume, write_renders, near,
-                                                resolution_levels, resolution_until, sh_rest_every, optimize_poses,
+                                                resolution_levels, resolution_until, sh_rest_every, batch_views, optimize_poses,
                                                 pose_from, lr_pose_translation, lr_pose_rotation, align_steps,
                                                 align_downscale, align_lr_translation, align_lr_rotation)
 

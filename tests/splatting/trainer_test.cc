@@ -92,6 +92,24 @@ TEST(TrainSplat, ResumeEqualsAnUninterruptedRun) {
   EXPECT_EQ(FileBytes(full / "checkpoint.bin"), FileBytes(parts / "checkpoint.bin"));
 }
 
+TEST(TrainSplat, BatchedOptimiserStepsTrainAndResumeExactly) {
+  const TrainingData data = SyntheticData(Truth(), 24, 64, 48);
+  SplatOptions o = SmallRun(400);
+  o.batch_views = 2;  // half the Adam steps, each on the mean gradient of two views
+  const auto dir = TempDir("batched");
+  const nlohmann::json m = TrainSplat(o, data, dir);
+  EXPECT_GT(double(m["psnr"]), 20.0) << m.dump(2);
+  const auto parts = TempDir("batched_parts");
+  o.halt_after = 200;
+  TrainSplat(o, data, parts);
+  o.halt_after = 0, o.resume = true;
+  TrainSplat(o, data, parts);
+  EXPECT_EQ(FileBytes(dir / "model.ply"), FileBytes(parts / "model.ply"));
+  o.resume = false, o.densify_every = 30;  // densification would fall inside a batch of four
+  o.batch_views = 4;
+  EXPECT_THROW(o.Check(), InputError);
+}
+
 TEST(TrainSplat, DensificationGrowsAnUnderfittedModelAndRespectsTheCap) {
   const TrainingData truth_views = SyntheticData(RandomGaussians<float>(400, 5, 0.8, 0.04, 0.0), 12, 64, 48);
   TrainingData data = truth_views;
