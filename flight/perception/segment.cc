@@ -1027,7 +1027,8 @@ Segmentation Segmenter::Run() {
 
 Segmentation Segment(const SegmentOptions& options, const std::vector<Eigen::Vector3f>& points) {
   options.Check();
-  pcl::console::setVerbosityLevel(pcl::console::L_ERROR);  // degenerate RANSAC samples are expected
+  // PCL reports each degenerate RANSAC sample as an error; they are expected here, so silence it.
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
   const auto t = Clock::now();
   Segmentation s = Segmenter(options, points).Run();
   s.timings["total"] = Since(t);
