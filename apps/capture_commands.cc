@@ -1,6 +1,7 @@
 // `mavis survey` (the LiDAR mapping flight) and `mavis capture` (scripted capture logs).
 #include <filesystem>
 #include <memory>
+#include <tuple>
 
 #include <spdlog/spdlog.h>
 
@@ -41,11 +42,7 @@ struct CaptureCommandOptions {
     MAVIS_CHECK_INPUT(path.empty() != (orbit < 0), "capture: give exactly one of --path FILE.tum and --orbit INSTANCE");
     MAVIS_CHECK_INPUT(speed >= 0, "capture: --speed must be >= 0, got {}", speed);
     if (!pose_noise.empty()) {
-      const std::vector<double> noise = ParseNumbers(pose_noise, 2, "capture: --pose-noise");
-      MAVIS_CHECK_INPUT(noise[0] >= 0 && noise[1] >= 0,
-                        "capture: --pose-noise must be METRES,DEGREES (two numbers >= 0), got '{}'", pose_noise);
-      capture.pose_noise_m = noise[0];
-      capture.pose_noise_deg = noise[1];
+      std::tie(capture.pose_noise_m, capture.pose_noise_deg) = ParseMetresDegrees(pose_noise, "capture: --pose-noise");
     }
     orbit_options.instance = orbit;
     if (speed > 0) orbit_options.speed = speed;

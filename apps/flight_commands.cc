@@ -4,6 +4,7 @@
 #include <map>
 #include <memory>
 #include <sstream>
+#include <tuple>
 
 #include <spdlog/spdlog.h>
 
@@ -109,9 +110,7 @@ void SetupFly(CLI::App& app) {
     std::stringstream ss(o->classes);
     for (std::string c; std::getline(ss, c, ',');)
       if (!c.empty()) fly.classes.push_back(c);
-    const std::vector<double> noise = ParseNumbers(o->pose_noise, 2, "--pose-noise");
-    fly.capture.pose_noise_m = noise[0];
-    fly.capture.pose_noise_deg = noise[1];
+    std::tie(fly.capture.pose_noise_m, fly.capture.pose_noise_deg) = ParseMetresDegrees(o->pose_noise, "fly: --pose-noise");
     RunFly(fly, o->site, o->plan, o->out);
   });
 }

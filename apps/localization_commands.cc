@@ -1,5 +1,6 @@
 // `mavis localize`: the onboard ESKF (IMU + LiDAR against the prior map) over a capture log.
 #include <memory>
+#include <tuple>
 
 #include <spdlog/spdlog.h>
 
@@ -17,11 +18,8 @@ struct LocalizeCommandOptions {
 
   void Check() {
     if (!init_error.empty()) {
-      const std::vector<double> error = ParseNumbers(init_error, 2, "localize: --init-error");
-      MAVIS_CHECK_INPUT(error[0] >= 0 && error[1] >= 0,
-                        "localize: --init-error must be METRES,DEGREES (two numbers >= 0), got '{}'", init_error);
-      localization.init_error_m = error[0];
-      localization.init_error_deg = error[1];
+      std::tie(localization.init_error_m, localization.init_error_deg) =
+          ParseMetresDegrees(init_error, "localize: --init-error");
     }
     localization.Check();
   }

@@ -51,6 +51,12 @@ std::vector<double> ParseNumbers(const std::string& text, std::size_t count, con
   return values;
 }
 
+std::pair<double, double> ParseMetresDegrees(const std::string& text, const std::string& flag) {
+  const std::vector<double> v = ParseNumbers(text, 2, flag);
+  MAVIS_CHECK_INPUT(v[0] >= 0 && v[1] >= 0, "{} must be METRES,DEGREES (two numbers >= 0), got '{}'", flag, text);
+  return {v[0], v[1]};
+}
+
 }  // namespace mavis
 
 int main(int argc, char** argv) {

@@ -272,6 +272,19 @@ SurfaceSamples SampleInstanceSurface(const SiteMesh& mesh, const SiteInstance& i
   return out;
 }
 
+// Per ray, 1 when it reaches `range` (within 2 cm) before the mesh: its end point is not occluded.
+// `distance` and `face` are scratch buffers kept by the caller across batches.
+void Unoccluded(const SiteRaycaster& raycaster, const std::vector<Eigen::Vector3f>& origins,
+                const std::vector<Eigen::Vector3f>& directions, const std::vector<float>& range,
+                std::vector<float>* distance, std::vector<std::uint32_t>* face, std::vector<std::uint8_t>* visible) {
+  distance->resize(origins.size());
+  face->resize(origins.size());
+  raycaster.Intersect(origins.size(), origins.data(), directions.data(), 0.0f, std::numeric_limits<float>::infinity(),
+                      distance->data(), face->data());
+  visible->resize(origins.size());
+  for (std::size_t k = 0; k < origins.size(); ++k) (*visible)[k] = (*distance)[k] >= range[k] - 0.02f;
+}
+
 // Per sample, 1 when at least one of the frames (cam poses) sees it within `max_depth`.
 std::vector<std::uint8_t> Coverage(const SurfaceSamples& s, const Camera& camera,
                                    const std::vector<Rigid3d>& world_from_cams, double max_depth,
@@ -280,6 +293,7 @@ std::vector<std::uint8_t> Coverage(const SurfaceSamples& s, const Camera& camera
   std::vector<Eigen::Vector3f> origins, directions;
   std::vector<float> distance, range;
   std::vector<std::uint32_t> face, candidates;
+  std::vector<std::uint8_t> visible;
   for (const Rigid3d& world_from_cam : world_from_cams) {
     const Rigid3d cam_from_world = world_from_cam.Inverse();
     const Eigen::Vector3d centre = world_from_cam.translation;
@@ -298,12 +312,9 @@ std::vector<std::uint8_t> Coverage(const SurfaceSamples& s, const Camera& camera
       candidates.push_back(static_cast<std::uint32_t>(i));
     }
     if (candidates.empty()) continue;
-    distance.resize(candidates.size());
-    face.resize(candidates.size());
-    raycaster.Intersect(candidates.size(), origins.data(), directions.data(), 0.0f,
-                        std::numeric_limits<float>::infinity(), distance.data(), face.data());
+    Unoccluded(raycaster, origins, directions, range, &distance, &face, &visible);
     for (std::size_t k = 0; k < candidates.size(); ++k)
-      if (distance[k] >= range[k] - 0.02f) seen[candidates[k]] = 1;
+      if (visible[k]) seen[candidates[k]] = 1;
   }
   return seen;
 }
@@ -321,6 +332,7 @@ void MarkObservable(const SurfaceSamples& s, const std::vector<std::uint8_t>& se
   std::vector<Eigen::Vector3f> origins, directions;
   std::vector<float> range, distance;
   std::vector<std::uint32_t> face;
+  std::vector<std::uint8_t> visible;
   for (std::size_t i = 0; i < s.points.size(); ++i) {
     if (seen[i]) continue;
     const Eigen::Vector3d& p = s.points[i];
@@ -342,15 +354,8 @@ void MarkObservable(const SurfaceSamples& s, const std::vector<std::uint8_t>& se
         }
       }
     if (origins.empty()) continue;
-    distance.resize(origins.size());
-    face.resize(origins.size());
-    raycaster.Intersect(origins.size(), origins.data(), directions.data(), 0.0f,
-                        std::numeric_limits<float>::infinity(), distance.data(), face.data());
-    for (std::size_t k = 0; k < origins.size(); ++k)
-      if (distance[k] >= range[k] - 0.02f) {
-        (*observable)[i] = 1;
-        break;
-      }
+    Unoccluded(raycaster, origins, directions, range, &distance, &face, &visible);
+    if (std::find(visible.begin(), visible.end(), 1) != visible.end()) (*observable)[i] = 1;
   }
 }
 
