@@ -58,6 +58,10 @@ void Setup(CLI::App& app) {
   cmd->add_option("--distance", opts->plan.scan.shooting_distance, "Shooting distance D in metres (overrides --gsd)");
   cmd->add_option("--overlap", opts->plan.scan.overlap_turns, "Overlap between spiral turns / wall rows")
       ->capture_default_str();
+  cmd->add_option("--ground-margin", opts->plan.scan.ground_margin, "Safe band: lowest flight above the ground, metres")
+      ->capture_default_str();
+  cmd->add_option("--roof-margin", opts->plan.scan.roof_margin, "Safe band: highest flight below the roof, metres")
+      ->capture_default_str();
   cmd->add_option("--inflation", opts->plan.inflation, "World model inflation, metres")->capture_default_str();
   cmd->add_option("--start", opts->start, "Mission start X,Y,Z (default: the first instance's entry)");
   cmd->callback([opts] {

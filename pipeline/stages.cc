@@ -158,8 +158,8 @@ void RegisterBuiltinStages() {
     RegisterStageType({"survey", 2, RunSurveyStage});
     RegisterStageType({"segment", 3, RunSegmentStage});
     RegisterStageType({"capture", 3, RunCaptureStage});
-    RegisterStageType({"plan", 2, RunPlanStage});
-    RegisterStageType({"fly", 3, RunFlyStage});
+    RegisterStageType({"plan", 3, RunPlanStage});
+    RegisterStageType({"fly", 4, RunFlyStage});
     RegisterStageType({"triage", 3, RunTriageStage});
     RegisterStageType({"refine", 2, RunRefineStage});
     RegisterStageType({"splat", 2, RunSplatStage});

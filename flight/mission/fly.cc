@@ -120,8 +120,8 @@ double VoxelClearance(const VoxelMap& map, const Eigen::Vector3d& p) {
 
 // A rest-to-rest spline along the polyline `points` (collinear control points on each straight piece,
 // so the curve stays on the polyline), its Δt stretched until velocity, acceleration and jerk are
-// within the limits. The fallback for scan legs the optimiser fails on: short legs between points one
-// voxel from the inflation, where its curve grazes a corner the straight line misses.
+// within the limits. The fallback for legs the optimiser fails on: short legs between points one voxel
+// from the inflation, where its curve grazes a corner the straight line misses.
 UniformBspline PolylineSpline(const std::vector<Eigen::Vector3d>& points, const TrajectoryOptions& o) {
   const double spacing = 0.1;
   std::vector<Eigen::Vector3d> q(3, points.front());
@@ -170,11 +170,12 @@ class MissionSim {
   double max_speed() const { return max_speed_; }
 
   // Flies `spline`, then hovers at its end until the yaw has turned to `desired_yaw` there
-  // (at most `max_settle` seconds, at least `min_settle`).
+  // (at most `max_settle` seconds, at least `min_settle`) and then `hold` seconds more.
   void Fly(const UniformBspline& spline, const std::function<double(const Eigen::Vector3d&)>& desired_yaw,
-           double min_settle = 0.3, double max_settle = 6.0) {
+           double min_settle = 0.3, double max_settle = 6.0, double hold = 0.0) {
     const double rate = options_.quadrotor.rate, duration = spline.Duration();
     const double lead = options_.quadrotor.attitude_time_constant;
+    double settled = -1.0;  // when the yaw was reached at the end
     for (int k = 0;; ++k) {
       const double t = k / rate;
       ReferenceState ref;
@@ -184,7 +185,9 @@ class MissionSim {
       const double max_turn = options_.max_yaw_rate / rate;
       yaw_ref_ = WrapAngle(yaw_ref_ + std::clamp(turn, -max_turn, max_turn));
       ref.yaw = yaw_ref_;
-      if (t > duration + min_settle && (std::abs(turn) < 1e-3 || t > duration + max_settle)) break;
+      if (settled < 0 && t > duration + min_settle && (std::abs(turn) < 1e-3 || t > duration + max_settle))
+        settled = t;
+      if (settled >= 0 && t >= settled + hold) break;
       Eigen::Vector3d ff;
       Eigen::Vector3d p_ahead;
       spline.Evaluate(std::min(t + lead, duration), &p_ahead, nullptr, &ff);
@@ -216,6 +219,8 @@ class MissionSim {
 struct PlannerLog {
   std::vector<double> ms;
   int failures = 0, rebounds = 0;
+  int fallbacks = 0, unreachable = 0;  // failures flown as a polyline / with no route at all
+  void AddFallback(bool flown) { ++(flown ? fallbacks : unreachable); }
   double max_velocity_ratio = 0.0, max_acceleration_ratio = 0.0;
   void Add(bool ok, const TrajectoryStats& s, const TrajectoryOptions& o) {
     ms.push_back(s.t_generate_ms + s.t_optimize_ms + s.t_astar_ms);
@@ -230,6 +235,8 @@ struct PlannerLog {
   nlohmann::json ToJson() const {
     return {{"plans", ms.size()},
             {"failures", failures},
+            {"fallbacks", fallbacks},
+            {"unreachable", unreachable},
             {"median_ms", Median(ms)},
             {"max_ms", ms.empty() ? 0.0 : *std::max_element(ms.begin(), ms.end())},
             {"rebounds", rebounds},
@@ -475,16 +482,47 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
       ++lidar_frames_used;
     }
   };
-  // Plan&MoveToGoal at transit speed, facing `face` on the way; false when no plan was found.
-  auto go_to = [&](const Eigen::Vector3d& goal, const SiteInstance& face, bool map_it) {
-    if ((goal - sim.end()).norm() < 0.05) return true;
+  // Plan&MoveToGoal from where the reference rests: the optimised trajectory, else (the optimiser failed)
+  // the straight line when it is free, else the A* route (line-of-sight shortcut), as a rest-to-rest
+  // polyline at the planner's speed. False when there is no route at all. A failure is described in
+  // `failed` (a JSON array, optional) and counted in `log`.
+  auto plan_leg = [&](TrajectoryOptimizer& planner, const TrajectoryOptions& o, PlannerLog& log,
+                      const Eigen::Vector3d& goal, UniformBspline* spline, nlohmann::json* failed) {
     TrajectoryStart s;
     s.position = sim.end();
-    UniformBspline spline;
     TrajectoryStats stats;
-    const bool ok = transit_planner.PlanToGoal(world, s, goal, &spline, &stats);
-    transit_log.Add(ok, stats, transit_options);
-    if (!ok) return false;
+    const bool ok = planner.PlanToGoal(world, s, goal, spline, &stats);
+    log.Add(ok, stats, o);
+    if (ok) return true;
+    std::vector<Eigen::Vector3d> line{s.position, goal};
+    const bool straight_blocked = world.SegmentBlocked(s.position, goal);
+    if (straight_blocked) {
+      const AStarResult route = astar.Search(world, s.position, goal);
+      line = route.found ? ShortcutPath(world, route.path) : std::vector<Eigen::Vector3d>{};
+    }
+    log.AddFallback(!line.empty());
+    if (failed) {
+      failed->push_back({{"from", {s.position.x(), s.position.y(), s.position.z()}},
+                         {"to", {goal.x(), goal.y(), goal.z()}},
+                         {"length", (goal - s.position).norm()},
+                         {"straight_blocked", straight_blocked},
+                         {"clearance_from", VoxelClearance(world, s.position)},
+                         {"clearance_to", VoxelClearance(world, goal)},
+                         {"rebounds", stats.rebounds},
+                         {"astar_expansions", stats.astar_expansions},
+                         {"fallback", !line.empty()}});
+      spdlog::debug("fly: optimiser failed on a leg: {}", failed->back().dump());
+    }
+    if (line.empty()) return false;
+    *spline = PolylineSpline(line, o);
+    return true;
+  };
+  // To `goal` at transit speed, facing `face` on the way; false when there is no route.
+  nlohmann::json transit_failures = nlohmann::json::array();
+  auto go_to = [&](const Eigen::Vector3d& goal, const SiteInstance& face, bool map_it) {
+    if ((goal - sim.end()).norm() < 0.05) return true;
+    UniformBspline spline;
+    if (!plan_leg(transit_planner, transit_options, transit_log, goal, &spline, &transit_failures)) return false;
     const std::size_t from = sim.times().size();
     sim.Fly(spline, [&face](const Eigen::Vector3d& p) { return FacingYaw(face, p); });
     if (map_it) scan_lidar(from, 0.0);
@@ -550,57 +588,37 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
     }
     const double scan_begin = sim.time();
     const std::size_t scan_first_sample = sim.times().size();
-    std::vector<Eigen::Vector3d> waypoints;
-    for (std::size_t i = 1; i < path.waypoints.size(); ++i) waypoints.push_back(path.waypoints[i].position);
+    // Columns face the axis all along; walls fly each leg at the yaw of the waypoint it ends at, and a
+    // waypoint turned off the normal (a view behind clutter) is held for a frame period.
     auto facing = [&inst](const Eigen::Vector3d& p) { return FacingYaw(inst, p); };
+    const double view_hold = 1.0 / capture.fps + 0.1;
     // One Plan&MoveToGoal per leg, stopping at each waypoint: the optimiser has no term that
     // holds a curve on intermediate waypoints, so one spline through a whole sweep shrinks it
     // (its smoothness cost pulls the rows together) and loses coverage.
     UniformBspline spline;
-    TrajectoryStats stats;
-    int legs_failed = 0, legs_fallback = 0;
+    int legs_failed = 0;
     nlohmann::json failed_legs = nlohmann::json::array();
-    for (const Eigen::Vector3d& w : waypoints) {
-      TrajectoryStart s;
-      s.position = sim.end();
-      const bool leg_ok = scan_planner.PlanToGoal(world, s, w, &spline, &stats);
-      scan_log.Add(leg_ok, stats, scan_options);
-      if (leg_ok) {
-        sim.Fly(spline, facing, 0.1);
-        continue;
+    for (std::size_t i = 1; i < path.waypoints.size(); ++i) {
+      const Eigen::Vector3d& w = path.waypoints[i].position;
+      std::function<double(const Eigen::Vector3d&)> yaw = facing;
+      double hold = 0.0;
+      if (inst.label == Label::kWall) {
+        const double want = path.waypoints[i].yaw;
+        yaw = [want](const Eigen::Vector3d&) { return want; };
+        if (std::abs(WrapAngle(want - FacingYaw(inst, w))) > 1e-2) hold = view_hold;
       }
-      // The optimiser failed: the straight line when it is free, else the A* route (line-of-sight
-      // shortcut), flown as a rest-to-rest polyline at scan speed.
-      std::vector<Eigen::Vector3d> line{s.position, w};
-      const bool straight_blocked = world.SegmentBlocked(s.position, w);
-      if (straight_blocked) {
-        const AStarResult route = astar.Search(world, s.position, w);
-        line = route.found ? ShortcutPath(world, route.path) : std::vector<Eigen::Vector3d>{};
-      }
-      failed_legs.push_back({{"from", {s.position.x(), s.position.y(), s.position.z()}},
-                             {"to", {w.x(), w.y(), w.z()}},
-                             {"length", (w - s.position).norm()},
-                             {"straight_blocked", straight_blocked},
-                             {"clearance_from", VoxelClearance(world, s.position)},
-                             {"clearance_to", VoxelClearance(world, w)},
-                             {"rebounds", stats.rebounds},
-                             {"astar_expansions", stats.astar_expansions},
-                             {"fallback", !line.empty()}});
-      spdlog::debug("fly: instance {}: optimiser failed on a scan leg: {}", inst.id, failed_legs.back().dump());
-      if (!line.empty()) {
-        sim.Fly(PolylineSpline(line, scan_options), facing, 0.1);
-        ++legs_fallback;
-      } else {
+      if (plan_leg(scan_planner, scan_options, scan_log, w, &spline, &failed_legs))
+        sim.Fly(spline, yaw, 0.1, 6.0, hold);
+      else
         ++legs_failed;
-      }
     }
     const double scan_end = sim.time();
     scan_lidar(scan_first_sample, options.scan_lidar_period);
     windows.push_back({scan_begin, scan_end, inst.id});
     scan_spans.emplace_back(scan_begin, scan_end);
     ij["scanned"] = true;
-    ij["scan"] = {{"start", scan_begin}, {"end", scan_end}, {"legs", waypoints.size()}, {"legs_failed", legs_failed},
-                  {"legs_fallback", legs_fallback}, {"failed_legs", failed_legs},
+    ij["scan"] = {{"start", scan_begin}, {"end", scan_end}, {"legs", path.waypoints.size() - 1}, {"legs_failed", legs_failed},
+                  {"legs_fallback", static_cast<int>(failed_legs.size()) - legs_failed}, {"failed_legs", failed_legs},
                   {"length", path.Length()}};
     instances_json.push_back(ij);
     progress.Add();
@@ -711,6 +729,7 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   j["distance"] = distance;
   j["max_speed"] = sim.max_speed();
   j["planner"] = {{"transit", transit_log.ToJson()}, {"scan", scan_log.ToJson()}};
+  j["planner"]["transit"]["failed_legs"] = transit_failures;
   j["tracker"] = {{"flight", ErrorJson(error_all)}, {"scans", ErrorJson(error_scan)}, {"frames", ErrorJson(error_frames)},
                   {"record_rate", options.record_rate}};
   j["exploration"] = {{"tau", options.exploration.tau}, {"lidar_frames", lidar_frames_used},

@@ -41,7 +41,8 @@ void SafeBand(const std::vector<SiteInstance>& instances, double z_min, double z
 
 MissionPlan PlanMission(const std::vector<SiteInstance>& instances, const Camera& camera,
                         const std::map<int, std::vector<Eigen::Vector3d>>& instance_points, const VoxelMap& world,
-                        double z_min, double z_max, const PlanOptions& options) {
+                        const std::vector<Eigen::Vector3d>& map_points, double z_min, double z_max,
+                        const PlanOptions& options) {
   options.Check();
   camera.Check("plan: camera");
   MissionPlan plan;
@@ -81,8 +82,8 @@ MissionPlan PlanMission(const std::vector<SiteInstance>& instances, const Camera
       CheckAndReplan(world, &p.path, &astar, {}, &p.replan_moved, &p.replan_dropped);
       const auto it = instance_points.find(p.instance.id);
       if (p.instance.label == Label::kWall && it != instance_points.end() && !p.path.waypoints.empty()) {
-        p.hidden_views = AddHiddenViews(world, p.instance, it->second, plan.fov, plan.h_min, plan.h_max, &p.path,
-                                        options.hidden_views, &p.hidden_samples, &p.hidden_recovered);
+        p.hidden_views = AddHiddenViews(world, p.instance, it->second, map_points, plan.fov, plan.h_min, plan.h_max,
+                                        &p.path, options.hidden_views, &p.hidden_samples, &p.hidden_recovered);
         // The new views are free; their legs may need detours.
         if (p.hidden_views > 0) CheckAndReplan(world, &p.path, &astar);
       }
@@ -115,7 +116,7 @@ LabelledCloud LoadPriorMap(const std::filesystem::path& site_dir, const std::fil
     return cloud;
   }
   MeshSamplingOptions sampling;
-  sampling.density = 100.0;
+  sampling.density = 400.0;
   LabelledCloud cloud = SampleSite(ReadSite(site_dir), sampling);
   spdlog::info("no prior map, sampled {} points on the site mesh", cloud.size());
   return cloud;
@@ -234,7 +235,7 @@ nlohmann::json PlanFromFiles(const PlanOptions& options, const Camera& camera, c
   }
   MAVIS_CHECK_INPUT(!points.empty(), "plan: the prior map has no points");
   const VoxelMap world = BuildWorldModel(points, options.resolution, options.inflation);
-  const MissionPlan plan = PlanMission(instances, camera, instance_points, world, z_min, z_max, options);
+  const MissionPlan plan = PlanMission(instances, camera, instance_points, world, points, z_min, z_max, options);
   MAVIS_CHECK_INPUT(!plan.instances.empty(), "{}: no column or wall instances to plan for", instances_file.string());
   WritePlan(plan, camera, options, out_dir);
   spdlog::info("plan: {} instances, scan {:.1f} m, transit {:.1f} m, D {:.2f} m -> {}", plan.instances.size(),

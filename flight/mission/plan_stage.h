@@ -35,7 +35,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ScanPathOptions, gsd_mm_per_px, 
                                                 max_distance, overlap_turns, overlap_strips, ground_margin, roof_margin,
                                                 min_waypoints_per_turn, level_ends, edge_stretch, edge_margin)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(HiddenViewOptions, cell, step, leg_step, min_depth, max_depth,
-                                                seen_depth, fov_share, min_gain, max_views)
+                                                seen_depth, fov_share, min_gain, max_views, yaw_offsets_deg,
+                                                occluder_cell, occluder_radius, direction_bin_deg)
 // A batch config's plan options (a start point is a command-line option only).
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PlanOptions, scan, resolution, inflation, transit_speed, scan_speed,
                                                 hidden_views)
@@ -68,13 +69,15 @@ void SafeBand(const std::vector<SiteInstance>& instances, double z_min, double z
               double* h_min, double* h_max);
 
 // `instance_points`: prior-map points per instance id (walls use them for the projection);
-// `world`: the world model for transit legs and Check&Replan (may be empty).
+// `world`: the world model for transit legs and Check&Replan (may be empty); `map_points`: the whole
+// prior map, the clutter the hidden-view pass tests rays against.
 MissionPlan PlanMission(const std::vector<SiteInstance>& instances, const Camera& camera,
                         const std::map<int, std::vector<Eigen::Vector3d>>& instance_points, const VoxelMap& world,
-                        double z_min, double z_max, const PlanOptions& options);
+                        const std::vector<Eigen::Vector3d>& map_points, double z_min, double z_max,
+                        const PlanOptions& options);
 
 // The prior map for planning: `map_file` when given, else SITE/../survey/map.ply when present,
-// else points sampled on the site mesh (100 /m²).
+// else points sampled on the site mesh (400 /m², about the 0.05 m spacing of a survey map).
 LabelledCloud LoadPriorMap(const std::filesystem::path& site_dir, const std::filesystem::path& map_file);
 
 // The site instance a detected one stands for (the segment stage numbers its own): the nearest

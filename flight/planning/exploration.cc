@@ -2,8 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <map>
+#include <queue>
+#include <tuple>
+
+#include <spdlog/spdlog.h>
 
 #include "core/error.h"
 
@@ -216,107 +221,271 @@ void HiddenViewOptions::Check() const {
                     max_depth, seen_depth);
   MAVIS_CHECK_INPUT(fov_share > 0 && fov_share <= 1, "hidden views: fov_share must be in (0, 1], got {}", fov_share);
   MAVIS_CHECK_INPUT(min_gain >= 1 && max_views >= 0, "hidden views: need min_gain >= 1 and max_views >= 0");
+  MAVIS_CHECK_INPUT(!yaw_offsets_deg.empty(), "hidden views: yaw_offsets_deg must not be empty");
+  for (double a : yaw_offsets_deg)
+    MAVIS_CHECK_INPUT(std::abs(a) < 90, "hidden views: yaw_offsets_deg must lie in (-90, 90), got {}", a);
+  MAVIS_CHECK_INPUT(direction_bin_deg > 0 && direction_bin_deg <= 10,
+                    "hidden views: direction_bin_deg must be in (0, 10], got {}", direction_bin_deg);
+  MAVIS_CHECK_INPUT(occluder_cell > 0 && occluder_radius >= 0,
+                    "hidden views: need occluder_cell > 0 and occluder_radius >= 0, got {} and {}", occluder_cell,
+                    occluder_radius);
 }
 
+namespace {
+
+// Points in a slab in front of a wall on a fine bit grid in the wall's frame (u along the face, w out of
+// the front face, z up); each point fills the cells whose centres lie within `radius` of it.
+class SlabOccupancy {
+ public:
+  SlabOccupancy(const Eigen::Vector3d& n, const Eigen::Vector3d& u, double front, const Eigen::Vector3d& lo,
+                const Eigen::Vector3d& hi, double cell, double radius, const std::vector<Eigen::Vector3d>& points)
+      : n_(n), u_(u), front_(front), lo_(lo), cell_(cell) {
+    for (int a = 0; a < 3; ++a) {
+      dims_[a] = std::max(1L, static_cast<long>(std::ceil((hi[a] - lo[a]) / cell)));
+      block_dims_[a] = (dims_[a] + kBlock - 1) / kBlock;
+    }
+    bits_.assign((dims_[0] * dims_[1] * dims_[2] + 63) / 64, 0);
+    blocks_.assign(block_dims_[0] * block_dims_[1] * block_dims_[2], 0);
+    const int reach = static_cast<int>(std::ceil(radius / cell));
+    const double r2 = radius * radius;
+    for (const Eigen::Vector3d& p : points) {
+      const Eigen::Vector3d q = Local(p);
+      long c[3];
+      bool near = true;
+      for (int a = 0; a < 3; ++a) {
+        c[a] = static_cast<long>(std::floor((q[a] - lo_[a]) / cell));
+        near = near && c[a] >= -reach && c[a] < dims_[a] + reach;
+      }
+      if (!near) continue;
+      for (long i = c[0] - reach; i <= c[0] + reach; ++i)
+        for (long j = c[1] - reach; j <= c[1] + reach; ++j)
+          for (long k = c[2] - reach; k <= c[2] + reach; ++k) {
+            if (i < 0 || j < 0 || k < 0 || i >= dims_[0] || j >= dims_[1] || k >= dims_[2]) continue;
+            const Eigen::Vector3d centre = lo_ + cell * Eigen::Vector3d(i + 0.5, j + 0.5, k + 0.5);
+            if ((centre - q).squaredNorm() > r2) continue;
+            const long index = (k * dims_[1] + j) * dims_[0] + i;
+            bits_[index >> 6] |= std::uint64_t{1} << (index & 63);
+            blocks_[((k / kBlock) * block_dims_[1] + j / kBlock) * block_dims_[0] + i / kBlock] = 1;
+          }
+    }
+  }
+
+  Eigen::Vector3d Local(const Eigen::Vector3d& p) const { return {u_.dot(p), n_.dot(p) - front_, p.z()}; }
+
+  // No filled cell on the segment from `s` (on the face) to `c`, skipping the first `skip` metres out of
+  // the face (cells there hold the face itself).
+  bool Clear(const Eigen::Vector3d& s, const Eigen::Vector3d& c, double skip) const {
+    const Eigen::Vector3d a = Local(s);
+    return FreeLength(a, Local(c) - a, skip) >= 1.0;
+  }
+
+  // The share of the segment from `a` along `v` (slab frame, v.y() > 0) that is free from its start
+  // (after `skip`), marched from the face, where clutter is, a cell a step (filled balls are wider) and
+  // across empty blocks at once. Outside the slab is free; a ray out of the face never comes back in.
+  double FreeLength(const Eigen::Vector3d& a, const Eigen::Vector3d& v, double skip) const {
+    if (v.y() <= 0) return 0.0;
+    const double dt = cell_ / v.norm(), block = kBlock * cell_;
+    double t = std::max(0.0, (skip - a.y()) / v.y());
+    while (t < 1.0) {
+      const Eigen::Vector3d q = a + t * v;
+      long c[3];
+      for (int k = 0; k < 3; ++k) {
+        c[k] = static_cast<long>(std::floor((q[k] - lo_[k]) / cell_));
+        if (c[k] < 0 || c[k] >= dims_[k]) return 1.0;
+      }
+      const long b[3] = {c[0] / kBlock, c[1] / kBlock, c[2] / kBlock};
+      if (!blocks_[(b[2] * block_dims_[1] + b[1]) * block_dims_[0] + b[0]]) {
+        double exit = std::numeric_limits<double>::infinity();
+        for (int k = 0; k < 3; ++k)
+          if (v[k] != 0) exit = std::min(exit, (lo_[k] + (b[k] + (v[k] > 0)) * block - a[k]) / v[k]);
+        t = std::max(exit, t) + 1e-3 * dt;
+        continue;
+      }
+      const long index = (c[2] * dims_[1] + c[1]) * dims_[0] + c[0];
+      if ((bits_[index >> 6] >> (index & 63)) & 1) return t;
+      t += dt;
+    }
+    return 1.0;
+  }
+
+ private:
+  Eigen::Vector3d n_, u_;
+  double front_;
+  Eigen::Vector3d lo_;
+  double cell_;
+  static constexpr long kBlock = 8;  // cells per side of a block, for skipping empty space
+  long dims_[3], block_dims_[3];
+  std::vector<std::uint64_t> bits_;
+  std::vector<std::uint8_t> blocks_;  // 1: some cell of the block is filled
+};
+
+// A level camera at a position with a yaw.
+struct View {
+  Eigen::Vector3d centre;
+  double yaw;
+};
+
+}  // namespace
+
 int AddHiddenViews(const VoxelMap& map, const SiteInstance& wall, const std::vector<Eigen::Vector3d>& points,
-                   const CameraFov& fov, double h_min, double h_max, ScanPath* path, const HiddenViewOptions& o,
-                   int* hidden, int* recovered) {
+                   const std::vector<Eigen::Vector3d>& clutter, const CameraFov& fov, double h_min, double h_max,
+                   ScanPath* path, const HiddenViewOptions& o, int* hidden, int* recovered) {
   o.Check();
   if (hidden) *hidden = 0;
   if (recovered) *recovered = 0;
   const double d = path->distance;
   if (points.empty() || path->waypoints.empty() || d <= 0 || o.max_views == 0) return 0;
   const Eigen::Vector3d n = HorizontalNormal(wall), u(-n.y(), n.x(), 0.0);
-  const double yaw = std::atan2(-n.y(), -n.x());
+  const double facing = std::atan2(-n.y(), -n.x());
   const double tx_full = std::tan(0.5 * fov.theta_x), ty_full = std::tan(0.5 * fov.theta_y);
   const double tx = o.fov_share * tx_full, ty = o.fov_share * ty_full;
   const double r = map.resolution();
+  const double front = WallFront(points, n);
   // Front-face samples, one per cell of (u, z).
-  double front = -std::numeric_limits<double>::infinity();
-  for (const Eigen::Vector3d& p : points) front = std::max(front, n.dot(p));
   std::map<std::pair<long, long>, Eigen::Vector3d> cells;
+  double u_lo = std::numeric_limits<double>::infinity(), u_hi = -u_lo, z_lo = u_lo, z_hi = -u_lo;
   for (const Eigen::Vector3d& p : points)
-    if (n.dot(p) > front - 0.5 * r)
+    if (std::abs(n.dot(p) - front) < 0.5 * r) {
       cells.emplace(std::make_pair(std::lround(u.dot(p) / o.cell), std::lround(p.z() / o.cell)), p);
-  // Level camera at `c` facing −n sees `s`: in the field of view, within the depth limit, no occupied voxel
-  // on the ray short of the last voxel before the face (the grid is not aligned with the face, so the wall's
-  // voxels reach up to one voxel in front of it).
-  // The path's own views count with the fly stage's limits (whole image, seen_depth·D), new ones must see
-  // with a margin (fov_share, max_depth·D).
-  const double max_depth = o.max_depth * d;
-  auto sees = [&](const Eigen::Vector3d& c, const Eigen::Vector3d& s, bool strict) {
-    const Eigen::Vector3d v = s - c;
-    const double depth = -n.dot(v), ax = strict ? tx : tx_full, ay = strict ? ty : ty_full;
-    if (depth < 0.05 || depth > (strict ? max_depth : o.seen_depth * d) || std::abs(u.dot(v)) > ax * depth ||
-        std::abs(v.z()) > ay * depth)
-      return false;
-    const double length = v.norm();
-    const int steps = static_cast<int>(std::ceil(length / (0.5 * r)));
-    for (int i = 1; i < steps; ++i) {
-      const Eigen::Vector3d q = c + v * (static_cast<double>(i) / steps);
-      if (n.dot(q) - front < 1.05 * r) break;  // voxels this close may hold the face itself
-      if (map.Get(q) == VoxelState::kOccupied) return false;
+      u_lo = std::min(u_lo, u.dot(p)), u_hi = std::max(u_hi, u.dot(p));
+      z_lo = std::min(z_lo, p.z()), z_hi = std::max(z_hi, p.z());
     }
-    return true;
+  // The slab the rays cross: the face out to the farthest view, along it as far as a turned view reaches.
+  const double max_depth = o.max_depth * d, far = std::max(o.seen_depth, o.max_depth) * d;
+  const double reach = far * std::sqrt(1 + tx_full * tx_full) + 0.5;  // the longest ray, sideways
+  const double skip = o.occluder_radius + o.occluder_cell;  // out of the face: its own filled cells
+  const SlabOccupancy slab(n, u, front, {u_lo - reach, 0.0, std::min(z_lo, h_min) - skip},
+                           {u_hi + reach, far + 0.5, std::max(z_hi, h_max) + skip}, o.occluder_cell,
+                           o.occluder_radius, clutter);
+  // The camera of a path's own view sees `s` with the fly stage's limits: in the whole image, camera depth
+  // ≤ seen_depth·D, the ray clear. (New views must see with a margin: fov_share, max_depth·D.)
+  auto path_sees = [&](const View& view, const Eigen::Vector3d& s) {
+    const Eigen::Vector3d v = s - view.centre;
+    const double cy = std::cos(view.yaw), sy = std::sin(view.yaw);
+    const double depth = cy * v.x() + sy * v.y(), side = -sy * v.x() + cy * v.y();
+    if (depth < 0.05 || depth > o.seen_depth * d || std::abs(side) > tx_full * depth ||
+        std::abs(v.z()) > ty_full * depth)
+      return false;
+    return slab.Clear(s, view.centre, skip);
   };
-  // The path's views: waypoints and points along its legs.
-  std::vector<Eigen::Vector3d> views;
+  // The path's views: waypoints, and points along each leg at the yaw of the waypoint it flies to.
+  std::vector<View> views;
   for (std::size_t i = 0; i < path->waypoints.size(); ++i) {
-    const Eigen::Vector3d& a = path->waypoints[i].position;
-    views.push_back(a);
+    const ScanWaypoint& a = path->waypoints[i];
+    views.push_back({a.position, a.yaw});
     if (i + 1 == path->waypoints.size()) break;
-    const Eigen::Vector3d& b = path->waypoints[i + 1].position;
-    const int k = static_cast<int>((b - a).norm() / o.leg_step);
-    for (int j = 1; j <= k; ++j) views.push_back(a + (b - a) * (static_cast<double>(j) / (k + 1)));
+    const ScanWaypoint& b = path->waypoints[i + 1];
+    const int k = static_cast<int>((b.position - a.position).norm() / o.leg_step);
+    for (int j = 1; j <= k; ++j)
+      views.push_back({a.position + (b.position - a.position) * (static_cast<double>(j) / (k + 1)), b.yaw});
   }
   std::vector<Eigen::Vector3d> unseen;
   for (const auto& [key, s] : cells) {
     bool seen = false;
-    for (const Eigen::Vector3d& c : views)
-      if (sees(c, s, false)) { seen = true; break; }
+    for (const View& view : views)
+      if (path_sees(view, s)) {
+        seen = true;
+        break;
+      }
     if (!seen) unseen.push_back(s);
   }
   if (hidden) *hidden = static_cast<int>(unseen.size());
+  spdlog::debug("hidden views: wall {}: {} face samples, {} path views, {} unseen", wall.id, cells.size(),
+                views.size(), unseen.size());
   if (unseen.empty()) return 0;
   std::vector<Eigen::Vector3d> anchors;
   for (const ScanWaypoint& w : path->waypoints) anchors.push_back(w.position);
-  // Candidates on a lattice in front of the wall over the unseen samples' extent, with what each sees.
-  double u_lo = std::numeric_limits<double>::infinity(), u_hi = -u_lo;
-  for (const Eigen::Vector3d& s : unseen) u_lo = std::min(u_lo, u.dot(s)), u_hi = std::max(u_hi, u.dot(s));
-  const double reach = tx * max_depth;
-  std::vector<Eigen::Vector3d> candidates;
+  // Unseen samples sorted along the wall, so a candidate tests only those within its sideways reach.
+  std::sort(unseen.begin(), unseen.end(),
+            [&u](const Eigen::Vector3d& a, const Eigen::Vector3d& b) { return u.dot(a) < u.dot(b); });
+  std::vector<double> along;
+  for (const Eigen::Vector3d& s : unseen) along.push_back(u.dot(s));
+  double max_turn = 0.0;
+  for (double a : o.yaw_offsets_deg) max_turn = std::max(max_turn, std::abs(a) * M_PI / 180);
+  // A level view reaches tx·depth sideways; a turned one as far as its longest ray within the depth limit.
+  const double lateral = max_turn > 0 ? max_depth * std::sqrt(1 + tx * tx) : tx * max_depth;
+  // Per unseen sample, how far it is unoccluded along each direction out of the face, on a grid of
+  // `direction_bin` in azimuth (about the normal) and elevation (within the vertical field of view):
+  // candidates look their ray up instead of marching it.
+  const double bin = o.direction_bin_deg * M_PI / 180, el_max = std::atan(ty);
+  const int n_az = static_cast<int>(std::ceil(M_PI / bin)), n_el = 2 * static_cast<int>(std::ceil(el_max / bin));
+  const double longest = max_depth * std::sqrt(1 + tx * tx + ty * ty);
+  std::vector<float> free_length(unseen.size() * n_az * n_el);
+  for (std::size_t i = 0; i < unseen.size(); ++i) {
+    const Eigen::Vector3d a = slab.Local(unseen[i]);
+    for (int ja = 0; ja < n_az; ++ja)
+      for (int je = 0; je < n_el; ++je) {
+        const double az = -0.5 * M_PI + (ja + 0.5) * bin, el = (je + 0.5 - 0.5 * n_el) * bin;
+        const Eigen::Vector3d dir(std::sin(az) * std::cos(el), std::cos(az) * std::cos(el), std::sin(el));
+        const double length = std::min(longest, max_depth / std::max(dir.y(), 1e-3));
+        free_length[(i * n_az + ja) * n_el + je] = static_cast<float>(length * slab.FreeLength(a, length * dir, skip));
+      }
+  }
+  // A new view sees unseen sample i: inside the margin of the field of view, within max_depth, and the
+  // sample unoccluded towards the camera for the distance between them.
+  auto sees_unseen = [&](const View& view, int i) {
+    const Eigen::Vector3d v = unseen[i] - view.centre;
+    const double cy = std::cos(view.yaw), sy = std::sin(view.yaw);
+    const double depth = cy * v.x() + sy * v.y(), side = -sy * v.x() + cy * v.y();
+    if (depth < 0.05 || depth > max_depth || std::abs(side) > tx * depth || std::abs(v.z()) > ty * depth) return false;
+    const double lu = -u.dot(v), lw = -n.dot(v), horizontal = std::hypot(lu, lw);
+    if (lw <= 0) return false;
+    const int ja = static_cast<int>((std::atan2(lu, lw) + 0.5 * M_PI) / bin);
+    const int je = static_cast<int>(std::atan2(-v.z(), horizontal) / bin + 0.5 * n_el);
+    if (ja < 0 || ja >= n_az || je < 0 || je >= n_el) return false;
+    return free_length[(static_cast<std::size_t>(i) * n_az + ja) * n_el + je] >= v.norm();
+  };
+  std::vector<View> candidates;
   std::vector<std::vector<int>> covers;
-  for (double a = o.min_depth * d; a <= max_depth + 1e-9; a += o.step)
-    for (double b = u_lo - reach; b <= u_hi + reach + 1e-9; b += o.step)
+  for (double b = along.front() - lateral; b <= along.back() + lateral + 1e-9; b += o.step) {
+    const int first = static_cast<int>(std::lower_bound(along.begin(), along.end(), b - lateral) - along.begin());
+    const int last = static_cast<int>(std::upper_bound(along.begin(), along.end(), b + lateral) - along.begin());
+    if (first == last) continue;
+    for (double a = o.min_depth * d; a <= max_depth + 1e-9; a += o.step)
       for (double z = h_min; z <= h_max + 1e-9; z += o.step) {
         const Eigen::Vector3d c = (front + a) * n + b * u + z * Eigen::Vector3d::UnitZ();
-        std::vector<int> seen;
-        for (int i = 0; i < static_cast<int>(unseen.size()); ++i)
-          if (sees(c, unseen[i], true)) seen.push_back(i);
-        if (static_cast<int>(seen.size()) < o.min_gain || !Roomy(map, c) || !LinkedToPath(map, c, anchors)) continue;
-        candidates.push_back(c);
-        covers.push_back(std::move(seen));
+        if (!Roomy(map, c)) continue;
+        bool linked = false, tested = false;
+        for (double offset : o.yaw_offsets_deg) {
+          const View view{c, facing + offset * M_PI / 180};
+          std::vector<int> seen;
+          for (int i = first; i < last; ++i)
+            if (sees_unseen(view, i)) seen.push_back(i);
+          if (static_cast<int>(seen.size()) < o.min_gain) continue;
+          if (!tested) linked = LinkedToPath(map, c, anchors), tested = true;
+          if (!linked) break;
+          candidates.push_back(view);
+          covers.push_back(std::move(seen));
+        }
       }
-  // Greedy set cover; ties go to the candidate nearest the nominal distance D.
-  std::vector<bool> covered(unseen.size(), false);
+  }
+  spdlog::debug("hidden views: wall {}: {} candidates", wall.id, candidates.size());
+  // Lazy greedy set cover: gains only shrink, so a candidate whose fresh gain still equals its entry in
+  // the heap is the best. Ties go to the candidate nearest the nominal distance D, then to the least turned.
+  std::vector<char> covered(unseen.size(), 0);
+  using Entry = std::tuple<int, double, int>;  // gain, −tie cost, candidate
+  std::priority_queue<Entry> heap;
+  for (int k = 0; k < static_cast<int>(candidates.size()); ++k)
+    heap.emplace(static_cast<int>(covers[k].size()),
+                 -(std::abs(n.dot(candidates[k].centre) - front - d) +
+                   0.1 * std::abs(std::remainder(candidates[k].yaw - facing, 2 * M_PI))),
+                 k);
   int added = 0, n_recovered = 0;
-  while (added < o.max_views) {
-    int best = -1, best_gain = o.min_gain - 1;
-    double best_off = std::numeric_limits<double>::infinity();
-    for (int k = 0; k < static_cast<int>(candidates.size()); ++k) {
-      int gain = 0;
-      for (int i : covers[k]) gain += !covered[i];
-      const double off = std::abs(n.dot(candidates[k]) - front - d);
-      if (gain > best_gain || (gain == best_gain && best >= 0 && off < best_off)) {
-        best = k, best_gain = gain, best_off = off;
-      }
+  while (added < o.max_views && !heap.empty()) {
+    const auto [gain, tie, best] = heap.top();
+    heap.pop();
+    int fresh = 0;
+    for (int i : covers[best]) fresh += !covered[i];
+    if (fresh < o.min_gain) continue;
+    if (fresh < gain) {
+      heap.emplace(fresh, tie, best);
+      continue;
     }
-    if (best < 0) break;
-    for (int i : covers[best]) covered[i] = true;
-    n_recovered += best_gain;
+    for (int i : covers[best]) covered[i] = 1;
+    n_recovered += fresh;
     // Cheapest insertion: before the first waypoint, between two, or after the last.
     std::vector<ScanWaypoint>& w = path->waypoints;
-    const Eigen::Vector3d& c = candidates[best];
+    const Eigen::Vector3d& c = candidates[best].centre;
     std::size_t at = 0;
     double cost = (c - w.front().position).norm();
     for (std::size_t i = 0; i + 1 < w.size(); ++i) {
@@ -325,7 +494,8 @@ int AddHiddenViews(const VoxelMap& map, const SiteInstance& wall, const std::vec
       if (extra < cost) cost = extra, at = i + 1;
     }
     if ((c - w.back().position).norm() < cost) at = w.size();
-    w.insert(w.begin() + static_cast<std::ptrdiff_t>(at), ScanWaypoint{c, yaw});
+    w.insert(w.begin() + static_cast<std::ptrdiff_t>(at),
+             ScanWaypoint{c, std::remainder(candidates[best].yaw, 2 * M_PI)});
     ++added;
   }
   if (recovered) *recovered = n_recovered;

@@ -62,14 +62,17 @@ bool CheckAndReplan(const VoxelMap& map, ScanPath* path, AStar* astar, const Rep
                     int* moved = nullptr, int* dropped = nullptr);
 
 // Visibility check of a wall's scan path against the prior map: face samples (the wall's points on
-// its front face, one per `cell`) that no view of the path sees (the level camera facing −normal at the
-// waypoints and every `leg_step` along the legs; in the image, camera depth ≤ seen_depth·D, no occupied
-// voxel on the ray) and that some free position in front of the wall sees (inside `fov_share` of the half
-// fields of view, depth ≤ max_depth·D) get extra views there: candidates on a lattice of `step` within [h_min, h_max], at camera depths
-// min_depth·D … max_depth·D, with one voxel of clearance, chosen greedily by how many hidden samples they
-// see (at least `min_gain`, at most `max_views` per wall); each goes where it lengthens the path least.
-// Clutter close to a wall (pipes, stacks) hides cells from the nominal view; a lower, higher or sideways
-// view sees them between or past the clutter.
+// its front face, one per `cell`) that no view of the path sees (the level camera at the waypoints, at
+// each waypoint's yaw, and every `leg_step` along the legs; in the image, camera depth ≤ seen_depth·D,
+// the ray clear) and that some free position in front of the wall sees (inside `fov_share` of the half
+// fields of view, depth ≤ max_depth·D) get extra views there: candidates on a lattice of `step` within
+// [h_min, h_max], at distances min_depth·D … max_depth·D from the face and at the yaws −normal +
+// `yaw_offsets_deg`, with one voxel of clearance, chosen greedily by how many hidden samples they see (at
+// least `min_gain`, at most `max_views` per wall); each goes where it lengthens the path least.
+// Clutter close to a wall (pipes, stacks) hides cells from the nominal view; a lower, higher, sideways or
+// turned view sees them between or past the clutter. Rays are tested against the prior-map points in a
+// slab in front of the wall, each filling `occluder_radius` of a grid of `occluder_cell` aligned with the
+// face: the 0.1 m world model closes gaps of a few centimetres (pipes 0.1 m apart) that this keeps open.
 struct HiddenViewOptions {
   double cell = 0.1;        // face sample spacing, metres
   double step = 0.1;        // candidate lattice spacing, metres
@@ -78,15 +81,22 @@ struct HiddenViewOptions {
   double max_depth = 1.2;   // share of D (the fly stage counts camera depths ≤ 1.25·D at target GSD)
   double seen_depth = 1.25; // share of D up to which the path's own views (whole image) count as seeing
   double fov_share = 0.9;   // share of the half fields of view that counts as seen
-  int min_gain = 4;         // hidden samples a new view must see
-  int max_views = 24;       // new views per wall
+  int min_gain = 3;         // hidden samples a new view must see
+  int max_views = 80;       // new views per wall
+  // Yaws of the candidate views about −normal, degrees: turned views look behind clutter sideways.
+  std::vector<double> yaw_offsets_deg = {0.0, 35.0, -35.0, 55.0, -55.0};
+  double occluder_cell = 0.02;    // metres
+  double occluder_radius = 0.035; // metres; about 0.7 of the prior map's point spacing (0.05 m survey voxels)
+  double direction_bin_deg = 2.0; // hidden samples' free directions are tabulated on this grid
   void Check() const;
 };
 
-// Adds the views (see HiddenViewOptions) to `path`; returns how many. `hidden`/`recovered` (optional):
-// samples no view saw before, and how many of them the new views see.
+// Adds the views (see HiddenViewOptions) to `path`; returns how many. `clutter`: the prior map's points
+// (all instances; those in front of the wall occlude). `hidden`/`recovered` (optional): samples no view
+// saw before, and how many of them the new views see.
 int AddHiddenViews(const VoxelMap& map, const SiteInstance& wall, const std::vector<Eigen::Vector3d>& points,
-                   const CameraFov& fov, double h_min, double h_max, ScanPath* path,
-                   const HiddenViewOptions& options = {}, int* hidden = nullptr, int* recovered = nullptr);
+                   const std::vector<Eigen::Vector3d>& clutter, const CameraFov& fov, double h_min, double h_max,
+                   ScanPath* path, const HiddenViewOptions& options = {}, int* hidden = nullptr,
+                   int* recovered = nullptr);
 
 }  // namespace mavis

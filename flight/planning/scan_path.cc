@@ -159,6 +159,16 @@ std::vector<Eigen::Vector2i> CoverageGridPath(const std::vector<std::vector<bool
   return path;
 }
 
+double WallFront(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& n) {
+  MAVIS_CHECK_INPUT(!points.empty(), "scan path: no wall points to find the front face from");
+  std::vector<double> offsets;
+  offsets.reserve(points.size());
+  for (const Eigen::Vector3d& p : points) offsets.push_back(n.dot(p));
+  const auto q = offsets.begin() + static_cast<std::ptrdiff_t>(0.98 * static_cast<double>(offsets.size() - 1));
+  std::nth_element(offsets.begin(), q, offsets.end());
+  return *q;
+}
+
 ScanPath WallCoverage(const SiteInstance& wall, const std::vector<Eigen::Vector3d>& points, const Camera& camera,
                       double h_min, double h_max, const ScanPathOptions& options) {
   MAVIS_CHECK_INPUT(h_max >= h_min, "scan path: wall {}: empty safe band [{}, {}]", wall.id, h_min, h_max);
@@ -179,13 +189,10 @@ ScanPath WallCoverage(const SiteInstance& wall, const std::vector<Eigen::Vector3
     for (double sl : {-half_l, half_l})
       for (double sz : {-0.5 * wall.size.z(), 0.5 * wall.size.z()}) corners.push_back(base + sl * u + sz * Eigen::Vector3d::UnitZ());
   }
-  double front = -std::numeric_limits<double>::infinity();
+  const double front = points.empty() ? n.dot(corners.front()) : WallFront(points, n);
   std::vector<cv::Point2f> projected;
   projected.reserve(corners.size());
-  for (const auto& p : corners) {
-    front = std::max(front, n.dot(p));
-    projected.emplace_back(static_cast<float>(u.dot(p)), static_cast<float>(p.z()));
-  }
+  for (const auto& p : corners) projected.emplace_back(static_cast<float>(u.dot(p)), static_cast<float>(p.z()));
   const cv::RotatedRect rect = cv::minAreaRect(projected);
   cv::Point2f pts[4];
   rect.points(pts);
@@ -237,12 +244,20 @@ ScanPath WallCoverage(const SiteInstance& wall, const std::vector<Eigen::Vector3
           path.distance * std::max(half_w > 0 ? reach_w / half_w : 0.0, half_h > 0 ? reach_h / half_h : 0.0);
       cell_distance[r * cols + c] = std::clamp(need, path.distance, path.distance * (1.0 + options.edge_stretch));
     }
-  path.turns = rows;
+  // Rows wholly clamped onto the row below go: as a row of obstacles they would cut the grid in two and
+  // leave the rows above unreachable (a band narrower than the wall, as under a 7 m roof with a plinth).
+  std::vector<int> kept;
+  for (int r = 0; r < rows; ++r)
+    if (std::find(free_cells[r].begin(), free_cells[r].end(), true) != free_cells[r].end()) kept.push_back(r);
+  std::vector<std::vector<bool>> grid;
+  for (int r : kept) grid.push_back(free_cells[r]);
+  path.turns = static_cast<int>(kept.size());
   path.per_turn = cols;
-  for (const Eigen::Vector2i& cell : CoverageGridPath(free_cells, Eigen::Vector2i(0, 0))) {
-    const Eigen::Vector2d st = cell_st[cell.x() * cols + cell.y()];
+  for (const Eigen::Vector2i& cell : CoverageGridPath(grid, Eigen::Vector2i(0, 0))) {
+    const int index = kept[cell.x()] * cols + cell.y();
+    const Eigen::Vector2d st = cell_st[index];
     ScanWaypoint w;
-    const double distance = cell_distance[cell.x() * cols + cell.y()];
+    const double distance = cell_distance[index];
     w.position = st.x() * u + st.y() * Eigen::Vector3d::UnitZ() + (front + distance) * n;
     w.yaw = std::atan2(-n.y(), -n.x());
     path.waypoints.push_back(w);

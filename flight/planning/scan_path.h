@@ -21,7 +21,7 @@ struct ScanPathOptions {
   double overlap_turns = 0.3;     // share of FOV_h shared by consecutive spiral turns / wall rows
   double overlap_strips = 0.3;    // share of FOV_w shared by neighbouring views / wall columns
   double ground_margin = 0.8;     // h_min = ground top + ground_margin
-  double roof_margin = 0.8;       // h_max = roof bottom − roof_margin
+  double roof_margin = 0.5;       // h_max = roof bottom − roof_margin
   int min_waypoints_per_turn = 8;
   // Columns: a level turn at h_min and one at h_max (two turns more). The paper's pure spiral sees
   // the far side of its first turn only from above h_min, the near side of its last from below h_max.
@@ -69,6 +69,11 @@ ScanPath ColumnSpiral(const SiteInstance& column, const Camera& camera, double h
 // free-cell path to the nearest uncovered cell. Returns the visited cells (row, col) in order.
 std::vector<Eigen::Vector2i> CoverageGridPath(const std::vector<std::vector<bool>>& free_cells,
                                               Eigen::Vector2i start);
+
+// The offset of a wall's front face along its horizontal unit normal `n` (pointing to the free side):
+// the 98 % quantile of the points' offsets. Not the largest: a LiDAR map's wall is centimetres thick
+// from noise and drift, with outliers tens of centimetres in front.
+double WallFront(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& n);
 
 // Walls: the wall points are projected onto the plane at distance D along `wall.normal`
 // (pointing to the free side), cv::minAreaRect bounds the projection, cells of one footprint

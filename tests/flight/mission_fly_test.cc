@@ -37,7 +37,7 @@ fs::path PlanSmallSite(const fs::path& root) {
   PlanOptions options;
   const Camera camera = Camera::Pinhole(1280, 960, 900, 900, 640, 480);
   const VoxelMap world = BuildWorldModel(points, options.resolution, options.inflation);
-  const MissionPlan plan = PlanMission(site.instances, camera, instance_points, world, z_min, z_max, options);
+  const MissionPlan plan = PlanMission(site.instances, camera, instance_points, world, points, z_min, z_max, options);
   WritePlan(plan, camera, options, root / "plan");
   return site_dir;
 }

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/error.h"
 #include "flight/planning/exploration.h"
 
 namespace mavis {
@@ -173,8 +174,8 @@ TEST(Exploration, HiddenViewsSeeBehindClutterInFrontOfAWall) {
   for (int i = 0; i <= 60; ++i)
     for (int k = 0; k <= 40; ++k) face.emplace_back(0.1 * i, 0.0, 0.1 * k);
   pts = face;
-  for (int i = 5; i <= 55; ++i)
-    for (double z : {2.45, 2.55}) pts.emplace_back(0.1 * i, -0.3, z);
+  for (int i = 25; i <= 275; ++i)
+    for (int k = 0; k <= 8; ++k) pts.emplace_back(0.02 * i, -0.3, 2.42 + 0.02 * k);
   const VoxelMap map = BuildWorldModel(pts, 0.1, 0.3);
   const Camera camera = Camera::Pinhole(1280, 960, 900, 900, 640, 480);
   ScanPath path;
@@ -184,9 +185,13 @@ TEST(Exploration, HiddenViewsSeeBehindClutterInFrontOfAWall) {
   path.footprint = FootprintAt(fov, path.distance);
   for (int i = 0; i <= 4; ++i) path.waypoints.push_back({Eigen::Vector3d(1 + 1.0 * i, -1.5, 2.5), M_PI / 2});
   const Eigen::Vector3d first = path.waypoints.front().position;
+  // The wall's points: the strip the row sees (z 1.7-3.3 at D).
+  std::vector<Eigen::Vector3d> band;
+  for (const Eigen::Vector3d& p : face)
+    if (p.z() >= 1.8 && p.z() <= 3.2) band.push_back(p);
   HiddenViewOptions options;
   int hidden = 0, recovered = 0;
-  const int added = AddHiddenViews(map, wall, face, fov, 0.8, 3.2, &path, options, &hidden, &recovered);
+  const int added = AddHiddenViews(map, wall, band, pts, fov, 0.8, 3.2, &path, options, &hidden, &recovered);
   EXPECT_GT(hidden, 0);
   EXPECT_GE(added, 1);
   EXPECT_GT(recovered, 0);
@@ -197,7 +202,10 @@ TEST(Exploration, HiddenViewsSeeBehindClutterInFrontOfAWall) {
     EXPECT_GE(w.position.z(), 0.8 - 1e-9);
     EXPECT_LE(w.position.z(), 3.2 + 1e-9);
     EXPECT_LE(-w.position.y(), options.max_depth * path.distance + 1e-9);
-    EXPECT_NEAR(w.yaw, M_PI / 2, 1e-9);
+    const double turn = std::remainder(w.yaw - M_PI / 2, 2 * M_PI) * 180 / M_PI;
+    EXPECT_TRUE(std::any_of(options.yaw_offsets_deg.begin(), options.yaw_offsets_deg.end(),
+                            [turn](double a) { return std::abs(a - turn) < 1e-6; }))
+        << turn;
   }
   // Without the bar the row sees the strip of the face in front of it whole: no view is added.
   std::vector<Eigen::Vector3d> strip;
@@ -207,10 +215,61 @@ TEST(Exploration, HiddenViewsSeeBehindClutterInFrontOfAWall) {
   plain.waypoints.resize(0);
   for (int i = 0; i <= 4; ++i) plain.waypoints.push_back({Eigen::Vector3d(1 + 1.0 * i, -1.5, 2.5), M_PI / 2});
   const VoxelMap bare = BuildWorldModel(face, 0.1, 0.3);
-  EXPECT_EQ(AddHiddenViews(bare, wall, strip, fov, 0.8, 3.2, &plain, options, &hidden, &recovered), 0);
+  EXPECT_EQ(AddHiddenViews(bare, wall, strip, face, fov, 0.8, 3.2, &plain, options, &hidden, &recovered), 0);
   EXPECT_EQ(hidden, 0);
   EXPECT_EQ(plain.waypoints.size(), 5u);
   EXPECT_LT((plain.waypoints.front().position - first).norm(), 1e-12);
+}
+
+TEST(Exploration, TurnedViewsSeeBehindAPostCloseToTheWall) {
+  // A 0.3 m wide post 0.1 m in front of the face (y = 0, free side y < 0): the face beside its centre line
+  // is seen only by rays more than 57° off the normal, outside a camera facing the wall (35° half field of
+  // view), so only views turned along the wall see it.
+  const SiteInstance wall = WallFacingMinusY(Eigen::Vector3d(3, 0.1, 2));
+  std::vector<Eigen::Vector3d> face, pts;
+  for (int i = 0; i <= 60; ++i)
+    for (int k = 0; k <= 40; ++k) face.emplace_back(0.1 * i, 0.0, 0.1 * k);
+  pts = face;
+  for (int i = 0; i <= 15; ++i)
+    for (int k = 0; k <= 200; ++k)
+      for (double y : {-0.08, -0.1, -0.12}) pts.emplace_back(2.85 + 0.02 * i, y, 0.02 * k);
+  const VoxelMap map = BuildWorldModel(pts, 0.1, 0.3);
+  const CameraFov fov = FovFromIntrinsics(Camera::Pinhole(1280, 960, 900, 900, 640, 480));
+  ScanPath path;
+  path.instance = wall.id;
+  path.distance = 1.5;
+  path.footprint = FootprintAt(fov, path.distance);
+  for (int i = 0; i <= 4; ++i) path.waypoints.push_back({Eigen::Vector3d(1 + 1.0 * i, -1.5, 2.0), M_PI / 2});
+  // The wall's points: the strip the row sees (z 1.2-2.8 at D), the post aside.
+  std::vector<Eigen::Vector3d> strip;
+  for (const Eigen::Vector3d& p : face)
+    if (p.z() >= 1.4 && p.z() <= 2.6) strip.push_back(p);
+  int hidden = 0, recovered = 0;
+  const int added = AddHiddenViews(map, wall, strip, pts, fov, 0.8, 3.2, &path, {}, &hidden, &recovered);
+  EXPECT_GT(hidden, 0);
+  EXPECT_GE(added, 1);
+  EXPECT_GT(recovered, 0);
+  int turned = 0;
+  for (const ScanWaypoint& w : path.waypoints) turned += std::abs(std::remainder(w.yaw - M_PI / 2, 2 * M_PI)) > 0.1;
+  EXPECT_EQ(turned, added);
+  // Facing views only: nothing to add.
+  HiddenViewOptions facing;
+  facing.yaw_offsets_deg = {0.0};
+  path.waypoints.resize(0);
+  for (int i = 0; i <= 4; ++i) path.waypoints.push_back({Eigen::Vector3d(1 + 1.0 * i, -1.5, 2.0), M_PI / 2});
+  EXPECT_EQ(AddHiddenViews(map, wall, strip, pts, fov, 0.8, 3.2, &path, facing, &hidden, &recovered), 0);
+  EXPECT_GT(hidden, 0);
+}
+
+TEST(Exploration, HiddenViewOptionsRejectBadValues) {
+  HiddenViewOptions o;
+  o.yaw_offsets_deg = {};
+  EXPECT_THROW(o.Check(), InputError);
+  o.yaw_offsets_deg = {95.0};
+  EXPECT_THROW(o.Check(), InputError);
+  o = HiddenViewOptions();
+  o.occluder_cell = 0;
+  EXPECT_THROW(o.Check(), InputError);
 }
 
 }  // namespace

@@ -33,10 +33,10 @@ TEST(PlanStage, PlansEveryInstanceAndWritesPaths) {
     for (int i = 0; i <= 6; ++i)
       for (double y : {-0.3, 0.3}) points.emplace_back(7.7 + 0.1 * i, y, 0.1 * k), points.emplace_back(8 + y, -0.3 + 0.1 * i, 0.1 * k);
   const VoxelMap world = BuildWorldModel(points, 0.1, 0.3);
-  const MissionPlan plan = PlanMission(Instances(), camera, {}, world, 0.0, 5.0, options);
+  const MissionPlan plan = PlanMission(Instances(), camera, {}, world, {}, 0.0, 5.0, options);
   ASSERT_EQ(plan.instances.size(), 2u);
   EXPECT_NEAR(plan.h_min, 0.8, 1e-12);
-  EXPECT_NEAR(plan.h_max, 4.2, 1e-12);
+  EXPECT_NEAR(plan.h_max, 4.5, 1e-12);
   // The wall is nearer the start than the column: visited first.
   EXPECT_EQ(plan.instances[0].instance.id, 201);
   for (const InstancePlan& p : plan.instances) {

@@ -1,5 +1,6 @@
 #include <cmath>
 #include <random>
+#include <set>
 
 #include <gtest/gtest.h>
 
@@ -184,6 +185,37 @@ TEST(ScanPath, WallCoverageStaysAtDistanceAndCoversTheRectangle) {
   ASSERT_EQ(from_box.waypoints.size(), path.waypoints.size());
   for (std::size_t i = 0; i < path.waypoints.size(); ++i)
     EXPECT_LT((from_box.waypoints[i].position - path.waypoints[i].position).norm(), 0.06);
+}
+
+TEST(ScanPath, WallCoverageFliesEveryRowOfABandNarrowerThanTheWall) {
+  // A 7 m wall under a band of 2.0-5.8 m (a plinth below, beams above): the lowest two rows clamp onto
+  // one; the rows above must still be flown (a row of duplicate cells once cut the grid in two).
+  SiteInstance wall;
+  wall.id = 9;
+  wall.label = Label::kWall;
+  wall.centre = Eigen::Vector3d(0, 5, 3.5);
+  wall.normal = Eigen::Vector3d(0, -1, 0);
+  wall.size = Eigen::Vector3d(20, 0.3, 7);
+  ScanPathOptions options;
+  options.shooting_distance = 1.35;
+  const ScanPath path = WallCoverage(wall, {}, TestCamera(), 2.0, 5.8, options);
+  std::set<long> rows;
+  for (const ScanWaypoint& w : path.waypoints) rows.insert(std::lround(w.position.z() * 100));
+  EXPECT_EQ(static_cast<int>(rows.size()), path.turns);
+  EXPECT_GE(path.turns, 3);
+  EXPECT_EQ(static_cast<int>(path.waypoints.size()), path.turns * path.per_turn);
+  EXPECT_EQ(*rows.begin(), 200);
+  EXPECT_EQ(*rows.rbegin(), 580);
+}
+
+TEST(ScanPath, WallFrontIgnoresOutliersInFront) {
+  // A face at y = 2 (normal −y: offset −2) sampled on a 0.05 m grid, a 4 cm thick band of noise behind
+  // it, and 0.5 % of the points 0.25 m in front (a LiDAR map's strays).
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < 100; ++i)
+    for (int k = 0; k < 80; ++k) points.emplace_back(0.05 * i, 2.0 + 0.01 * ((i + k) % 5), 0.05 * k);
+  for (int i = 0; i < 40; ++i) points.emplace_back(0.1 * i, 1.75, 1.0);
+  EXPECT_NEAR(WallFront(points, Eigen::Vector3d(0, -1, 0)), -2.0, 0.011);
 }
 
 TEST(ScanPath, TourOrderIsNoWorseThanGreedy) {
