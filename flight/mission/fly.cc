@@ -39,6 +39,7 @@ double Median(std::vector<double> v) {
 struct PlannedScan {
   SiteInstance instance;
   double distance = 0.0;
+  double h_min = 0.0, h_max = 0.0;  // its safe band (plan.json before version 3 of the stage: the global one)
   ScanPath path;
   Eigen::Vector3d transit_start = Eigen::Vector3d::Zero();
   bool has_transit_start = false;
@@ -80,6 +81,8 @@ PlanFile ReadPlanFile(const fs::path& plan_dir, const Site& site) {
         s.instance = *it;
       }
       s.distance = o.at("D").get<double>();
+      s.h_min = o.contains("safe_band") ? o["safe_band"].at(0).get<double>() : plan.h_min;
+      s.h_max = o.contains("safe_band") ? o["safe_band"].at(1).get<double>() : plan.h_max;
       if (o.contains("footprint"))
         s.path.footprint = {o["footprint"].at(0).get<double>(), o["footprint"].at(1).get<double>()};
       const auto& transit = o.at("transit");
@@ -553,13 +556,13 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
     // Exploration (Alg. 2) on arrival: α of the instance's neighbourhood in the task map; while
     // α < τ, fly the attempt's goals (a new height each attempt), then back to the entry.
     const Eigen::AlignedBox3d region =
-        ExplorationRegion(inst, planned->distance, plan.h_min, plan.h_max, options.exploration);
+        ExplorationRegion(inst, planned->distance, planned->h_min, planned->h_max, options.exploration);
     double alpha = ExplorationRate(task_map, region);
     const double alpha_on_arrival = alpha;
     int attempts = 0, goals_flown = 0, goals_skipped = 0;
     while (options.explore && alpha < options.exploration.tau && attempts < options.max_exploration_attempts) {
       std::vector<Eigen::Vector3d> goals =
-          ExplorationGoals(inst, planned->distance, plan.h_min, plan.h_max, attempts, options.exploration);
+          ExplorationGoals(inst, planned->distance, planned->h_min, planned->h_max, attempts, options.exploration);
       ++attempts;
       // Nearest goal first.
       while (!goals.empty() && alpha < options.exploration.tau) {
@@ -692,7 +695,7 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
     const std::vector<std::uint8_t> seen = Coverage(
         samples, log.camera, kept_poses, scans[k]->distance * (1.0 + options.gsd_tolerance), lidar.raycaster());
     std::vector<std::uint8_t> observable;
-    MarkObservable(samples, seen, world, plan.h_min, plan.h_max, scans[k]->distance * (1.0 + options.gsd_tolerance),
+    MarkObservable(samples, seen, world, scans[k]->h_min, scans[k]->h_max, scans[k]->distance * (1.0 + options.gsd_tolerance),
                    log.camera.cy() / log.camera.fy(), lidar.raycaster(), &observable);
     const auto n_seen = std::count(seen.begin(), seen.end(), 1);
     const auto n_observable = std::count(observable.begin(), observable.end(), 1);

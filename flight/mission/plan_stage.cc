@@ -39,6 +39,32 @@ void SafeBand(const std::vector<SiteInstance>& instances, double z_min, double z
                     ground, options.ground_margin, roof, options.roof_margin);
 }
 
+void LocalSafeBand(const SiteInstance& instance, double reach, const std::vector<SiteInstance>& instances,
+                   const std::map<int, std::vector<Eigen::Vector3d>>& instance_points, const ScanPathOptions& options,
+                   double* h_min, double* h_max) {
+  const Eigen::Vector2d lo = instance.bbox_min.head<2>().array() - reach, hi = instance.bbox_max.head<2>().array() + reach;
+  std::vector<double> ground, roof;
+  for (const SiteInstance& i : instances) {
+    if (i.label != Label::kGround && i.label != Label::kRoof) continue;
+    const auto it = instance_points.find(i.id);
+    if (it == instance_points.end()) continue;
+    for (const Eigen::Vector3d& p : it->second)
+      if ((p.head<2>().array() >= lo.array()).all() && (p.head<2>().array() <= hi.array()).all())
+        (i.label == Label::kGround ? ground : roof).push_back(p.z());
+  }
+  auto quantile = [](std::vector<double>& v, double q) {
+    const auto at = v.begin() + static_cast<std::ptrdiff_t>(q * static_cast<double>(v.size() - 1));
+    std::nth_element(v.begin(), at, v.end());
+    return *at;
+  };
+  const double low = ground.empty() ? *h_min : quantile(ground, 0.98) + options.ground_margin;
+  const double high = roof.empty() ? *h_max : quantile(roof, 0.02) - options.roof_margin;
+  // Widen only: the global band, from the instances' extents, is the most conservative one; noise on the
+  // map's floor and roof points would otherwise narrow it by centimetres everywhere.
+  *h_min = std::min(*h_min, low);
+  *h_max = std::max(*h_max, high);
+}
+
 MissionPlan PlanMission(const std::vector<SiteInstance>& instances, const Camera& camera,
                         const std::map<int, std::vector<Eigen::Vector3d>>& instance_points, const VoxelMap& world,
                         const std::vector<Eigen::Vector3d>& map_points, double z_min, double z_max,
@@ -49,15 +75,19 @@ MissionPlan PlanMission(const std::vector<SiteInstance>& instances, const Camera
   plan.fov = FovFromIntrinsics(camera);
   SafeBand(instances, z_min, z_max, options.scan, &plan.h_min, &plan.h_max);
   std::vector<InstancePlan> todo;
+  // Scan paths lie within D·(1 + edge_stretch) of an instance, exploration goals a little farther.
+  const double reach = ShootingDistance(camera, options.scan) * (1.0 + options.scan.edge_stretch) + 0.5;
   for (const SiteInstance& instance : instances) {
     InstancePlan p;
     p.instance = instance;
+    p.h_min = plan.h_min, p.h_max = plan.h_max;
+    LocalSafeBand(instance, reach, instances, instance_points, options.scan, &p.h_min, &p.h_max);
     if (instance.label == Label::kColumn) {
-      p.path = ColumnSpiral(instance, camera, plan.h_min, plan.h_max, options.scan);
+      p.path = ColumnSpiral(instance, camera, p.h_min, p.h_max, options.scan);
     } else if (instance.label == Label::kWall) {
       static const std::vector<Eigen::Vector3d> kNone;
       const auto it = instance_points.find(instance.id);
-      p.path = WallCoverage(instance, it == instance_points.end() ? kNone : it->second, camera, plan.h_min, plan.h_max,
+      p.path = WallCoverage(instance, it == instance_points.end() ? kNone : it->second, camera, p.h_min, p.h_max,
                             options.scan);
     } else {
       continue;
@@ -76,13 +106,13 @@ MissionPlan PlanMission(const std::vector<SiteInstance>& instances, const Camera
     if (p.instance.label == Label::kColumn) {
       const Eigen::Vector2d from = at.head<2>() - p.instance.centre.head<2>();
       if (from.norm() > 1e-6)
-        p.path = ColumnSpiral(p.instance, camera, plan.h_min, plan.h_max, options.scan, std::atan2(from.y(), from.x()));
+        p.path = ColumnSpiral(p.instance, camera, p.h_min, p.h_max, options.scan, std::atan2(from.y(), from.x()));
     }
     if (world.size() > 0) {
       CheckAndReplan(world, &p.path, &astar, {}, &p.replan_moved, &p.replan_dropped);
       const auto it = instance_points.find(p.instance.id);
       if (p.instance.label == Label::kWall && it != instance_points.end() && !p.path.waypoints.empty()) {
-        p.hidden_views = AddHiddenViews(world, p.instance, it->second, map_points, plan.fov, plan.h_min, plan.h_max,
+        p.hidden_views = AddHiddenViews(world, p.instance, it->second, map_points, plan.fov, p.h_min, p.h_max,
                                         &p.path, options.hidden_views, &p.hidden_samples, &p.hidden_recovered);
         // The new views are free; their legs may need detours.
         if (p.hidden_views > 0) CheckAndReplan(world, &p.path, &astar);
@@ -147,6 +177,7 @@ nlohmann::json PlanToJson(const MissionPlan& plan, const Camera& camera, const P
                      {"class", LabelName(p.instance.label)},
                      {"path", "paths/" + std::to_string(p.instance.id) + ".tum"},
                      {"D", p.path.distance},
+                     {"safe_band", {p.h_min, p.h_max}},
                      {"footprint", {p.path.footprint.width, p.path.footprint.height}},
                      {"turns", p.path.turns},
                      {"per_turn", p.path.per_turn},

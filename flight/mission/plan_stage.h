@@ -51,6 +51,7 @@ struct InstancePlan {
   std::vector<Eigen::Vector3d> transit;  // from the previous exit (or start) to this path's entry
   double transit_length = 0.0;
   bool transit_found = true;
+  double h_min = 0.0, h_max = 0.0;           // the instance's safe band (LocalSafeBand)
   int replan_moved = 0, replan_dropped = 0;  // blocked waypoints Check&Replan moved / dropped
   // Walls: views AddHiddenViews added, face samples the sweep did not see, and those the new views see.
   int hidden_views = 0, hidden_samples = 0, hidden_recovered = 0;
@@ -67,6 +68,15 @@ struct MissionPlan {
 // and roof instances when present, else from `z_min`/`z_max` (the map's or site's extent).
 void SafeBand(const std::vector<SiteInstance>& instances, double z_min, double z_max, const ScanPathOptions& options,
               double* h_min, double* h_max);
+
+// The safe band around `instance`: [h_min, h_max] (the global band, in and out) widened to the ground
+// and roof instances' points within `reach` of its footprint (the 98 % quantile of the ground's heights
+// plus the ground margin, the 2 % quantile of the roof's minus the roof margin). The global band comes
+// from the instances' extents, so a raised floor in one corner (the `paper` site's 1.2 m loading dock)
+// lifts it everywhere; locally it holds only beside the dock.
+void LocalSafeBand(const SiteInstance& instance, double reach, const std::vector<SiteInstance>& instances,
+                   const std::map<int, std::vector<Eigen::Vector3d>>& instance_points, const ScanPathOptions& options,
+                   double* h_min, double* h_max);
 
 // `instance_points`: prior-map points per instance id (walls use them for the projection);
 // `world`: the world model for transit legs and Check&Replan (may be empty); `map_points`: the whole

@@ -21,7 +21,7 @@ struct ScanPathOptions {
   double overlap_turns = 0.3;     // share of FOV_h shared by consecutive spiral turns / wall rows
   double overlap_strips = 0.3;    // share of FOV_w shared by neighbouring views / wall columns
   double ground_margin = 0.8;     // h_min = ground top + ground_margin
-  double roof_margin = 0.5;       // h_max = roof bottom − roof_margin
+  double roof_margin = 0.6;       // h_max = roof bottom − roof_margin
   int min_waypoints_per_turn = 8;
   // Columns: a level turn at h_min and one at h_max (two turns more). The paper's pure spiral sees
   // the far side of its first turn only from above h_min, the near side of its last from below h_max.

@@ -36,7 +36,7 @@ TEST(PlanStage, PlansEveryInstanceAndWritesPaths) {
   const MissionPlan plan = PlanMission(Instances(), camera, {}, world, {}, 0.0, 5.0, options);
   ASSERT_EQ(plan.instances.size(), 2u);
   EXPECT_NEAR(plan.h_min, 0.8, 1e-12);
-  EXPECT_NEAR(plan.h_max, 4.5, 1e-12);
+  EXPECT_NEAR(plan.h_max, 4.4, 1e-12);
   // The wall is nearer the start than the column: visited first.
   EXPECT_EQ(plan.instances[0].instance.id, 201);
   for (const InstancePlan& p : plan.instances) {
@@ -57,6 +57,39 @@ TEST(PlanStage, PlansEveryInstanceAndWritesPaths) {
     EXPECT_NEAR(poses.back().timestamp * options.scan_speed, entry["scan_length"].get<double>(), 1e-6);
   }
   std::filesystem::remove_all(out);
+}
+
+TEST(PlanStage, LocalSafeBandIgnoresARaisedFloorElsewhere) {
+  // A 40 x 30 m floor at z 0 with a 1.2 m dock over x > 30, the roof at 7 m: the global band from the
+  // extents starts at 2.0 m; a column far from the dock flies from 0.8 m, one beside it from 2.0 m.
+  std::vector<SiteInstance> instances(2);
+  instances[0].id = 1, instances[0].label = Label::kGround;
+  instances[1].id = 2, instances[1].label = Label::kRoof;
+  std::map<int, std::vector<Eigen::Vector3d>> points;
+  for (int i = 0; i <= 80; ++i)
+    for (int j = 0; j <= 60; ++j) {
+      const double x = 0.5 * i, y = 0.5 * j;
+      points[1].emplace_back(x, y, x > 30 ? 1.2 : 0.0);
+      points[2].emplace_back(x, y, 7.0);
+    }
+  ScanPathOptions options;
+  auto column_at = [](double x, double y) {
+    SiteInstance c;
+    c.id = 101, c.label = Label::kColumn;
+    c.bbox_min = Eigen::Vector3d(x - 0.3, y - 0.3, 0), c.bbox_max = Eigen::Vector3d(x + 0.3, y + 0.3, 7);
+    return c;
+  };
+  double h_min = 1.2 + options.ground_margin, h_max = 7.0 - options.roof_margin;
+  LocalSafeBand(column_at(10, 15), 2.0, instances, points, options, &h_min, &h_max);
+  EXPECT_NEAR(h_min, options.ground_margin, 1e-9);
+  EXPECT_NEAR(h_max, 7.0 - options.roof_margin, 1e-9);
+  h_min = 1.2 + options.ground_margin;
+  LocalSafeBand(column_at(31, 15), 2.0, instances, points, options, &h_min, &h_max);
+  EXPECT_NEAR(h_min, 1.2 + options.ground_margin, 1e-9);
+  // No points near it: the global band.
+  h_min = 1.2 + options.ground_margin;
+  LocalSafeBand(column_at(100, 100), 2.0, instances, points, options, &h_min, &h_max);
+  EXPECT_NEAR(h_min, 1.2 + options.ground_margin, 1e-9);
 }
 
 TEST(PlanStage, RejectsAnEmptySafeBand) {
