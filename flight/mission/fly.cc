@@ -15,6 +15,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/log.h"
+#include "core/stats.h"
 #include "datasets/capture_log.h"
 #include "datasets/point_cloud.h"
 #include "datasets/site.h"
@@ -29,11 +30,6 @@ namespace fs = std::filesystem;
 
 double WrapAngle(double a) { return std::remainder(a, 2 * M_PI); }
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
-}
 
 // One instance of plan.json with its scan path (camera poses of paths/<id>.tum).
 struct PlannedScan {
@@ -240,7 +236,7 @@ struct PlannerLog {
             {"failures", failures},
             {"fallbacks", fallbacks},
             {"unreachable", unreachable},
-            {"median_ms", Median(ms)},
+            {"median_ms", Quantile(ms, 0.5)},
             {"max_ms", ms.empty() ? 0.0 : *std::max_element(ms.begin(), ms.end())},
             {"rebounds", rebounds},
             {"max_velocity_ratio", max_velocity_ratio},

@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/stats.h"
 #include "datasets/point_cloud.h"
 #include "datasets/mesh_sampling.h"
 #include "datasets/tum.h"
@@ -52,13 +53,8 @@ void LocalSafeBand(const SiteInstance& instance, double reach, const std::vector
       if ((p.head<2>().array() >= lo.array()).all() && (p.head<2>().array() <= hi.array()).all())
         (i.label == Label::kGround ? ground : roof).push_back(p.z());
   }
-  auto quantile = [](std::vector<double>& v, double q) {
-    const auto at = v.begin() + static_cast<std::ptrdiff_t>(q * static_cast<double>(v.size() - 1));
-    std::nth_element(v.begin(), at, v.end());
-    return *at;
-  };
-  const double low = ground.empty() ? *h_min : quantile(ground, 0.98) + options.ground_margin;
-  const double high = roof.empty() ? *h_max : quantile(roof, 0.02) - options.roof_margin;
+  const double low = ground.empty() ? *h_min : Quantile(std::move(ground), 0.98) + options.ground_margin;
+  const double high = roof.empty() ? *h_max : Quantile(std::move(roof), 0.02) - options.roof_margin;
   // Widen only: the global band, from the instances' extents, is the most conservative one; noise on the
   // map's floor and roof points would otherwise narrow it by centimetres everywhere.
   *h_min = std::min(*h_min, low);

@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
+#include "core/stats.h"
 
 namespace mavis {
 
@@ -164,9 +165,7 @@ double WallFront(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector
   std::vector<double> offsets;
   offsets.reserve(points.size());
   for (const Eigen::Vector3d& p : points) offsets.push_back(n.dot(p));
-  const auto q = offsets.begin() + static_cast<std::ptrdiff_t>(0.98 * static_cast<double>(offsets.size() - 1));
-  std::nth_element(offsets.begin(), q, offsets.end());
-  return *q;
+  return Quantile(std::move(offsets), 0.98);
 }
 
 ScanPath WallCoverage(const SiteInstance& wall, const std::vector<Eigen::Vector3d>& points, const Camera& camera,
