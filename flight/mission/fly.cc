@@ -616,8 +616,12 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
     windows.push_back({scan_begin, scan_end, inst.id});
     scan_spans.emplace_back(scan_begin, scan_end);
     ij["scanned"] = true;
-    ij["scan"] = {{"start", scan_begin}, {"end", scan_end}, {"legs", path.waypoints.size() - 1}, {"legs_failed", legs_failed},
-                  {"legs_fallback", static_cast<int>(failed_legs.size()) - legs_failed}, {"failed_legs", failed_legs},
+    ij["scan"] = {{"start", scan_begin},
+                  {"end", scan_end},
+                  {"legs", path.waypoints.size() - 1},
+                  {"legs_failed", legs_failed},
+                  {"legs_fallback", static_cast<int>(failed_legs.size()) - legs_failed},
+                  {"failed_legs", failed_legs},
                   {"length", path.Length()}};
     instances_json.push_back(ij);
     progress.Add();
@@ -691,8 +695,9 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
     const std::vector<std::uint8_t> seen = Coverage(
         samples, log.camera, kept_poses, scans[k]->distance * (1.0 + options.gsd_tolerance), lidar.raycaster());
     std::vector<std::uint8_t> observable;
-    MarkObservable(samples, seen, world, scans[k]->h_min, scans[k]->h_max, scans[k]->distance * (1.0 + options.gsd_tolerance),
-                   log.camera.cy() / log.camera.fy(), lidar.raycaster(), &observable);
+    MarkObservable(samples, seen, world, scans[k]->h_min, scans[k]->h_max,
+                   scans[k]->distance * (1.0 + options.gsd_tolerance), log.camera.cy() / log.camera.fy(),
+                   lidar.raycaster(), &observable);
     const auto n_seen = std::count(seen.begin(), seen.end(), 1);
     const auto n_observable = std::count(observable.begin(), observable.end(), 1);
     const double cov = seen.empty() ? 0.0 : static_cast<double>(n_seen) / seen.size();

@@ -43,7 +43,8 @@ void SafeBand(const std::vector<SiteInstance>& instances, double z_min, double z
 void LocalSafeBand(const SiteInstance& instance, double reach, const std::vector<SiteInstance>& instances,
                    const std::map<int, std::vector<Eigen::Vector3d>>& instance_points, const ScanPathOptions& options,
                    double* h_min, double* h_max) {
-  const Eigen::Vector2d lo = instance.bbox_min.head<2>().array() - reach, hi = instance.bbox_max.head<2>().array() + reach;
+  const Eigen::Vector2d lo = instance.bbox_min.head<2>().array() - reach;
+  const Eigen::Vector2d hi = instance.bbox_max.head<2>().array() + reach;
   std::vector<double> ground, roof;
   for (const SiteInstance& i : instances) {
     if (i.label != Label::kGround && i.label != Label::kRoof) continue;

@@ -244,7 +244,7 @@ ScanPath WallCoverage(const SiteInstance& wall, const std::vector<Eigen::Vector3
       cell_distance[r * cols + c] = std::clamp(need, path.distance, path.distance * (1.0 + options.edge_stretch));
     }
   // Rows wholly clamped onto the row below go: as a row of obstacles they would cut the grid in two and
-  // leave the rows above unreachable (a band narrower than the wall, as under a 7 m roof with a plinth).
+  // leave the rows above unreachable (a band narrower than the wall, as beside a raised loading dock).
   std::vector<int> kept;
   for (int r = 0; r < rows; ++r)
     if (std::find(free_cells[r].begin(), free_cells[r].end(), true) != free_cells[r].end()) kept.push_back(r);
