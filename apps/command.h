@@ -25,6 +25,9 @@ void RequireExisting(const std::string& path, const std::string& flag);
 // `count` comma-separated numbers of a flag's value such as "0.05,1"; throws InputError naming the flag.
 std::vector<double> ParseNumbers(const std::string& text, std::size_t count, const std::string& flag);
 
+// Comma-separated whole numbers such as instance ids ("101,203"); throws InputError naming the flag.
+std::vector<int> ParseIds(const std::string& text, const std::string& flag);
+
 // An error magnitude given as "METRES,DEGREES" (e.g. --pose-noise 0.05,1), both >= 0.
 std::pair<double, double> ParseMetresDegrees(const std::string& text, const std::string& flag);
 

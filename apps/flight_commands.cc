@@ -1,5 +1,4 @@
 // `mavis plan` and `mavis fly`: scan paths, and the closed-loop mission over them (flight/mission/).
-#include <algorithm>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -107,10 +106,7 @@ void SetupFly(CLI::App& app) {
     RequireExisting(o->site, "--site");
     RequireExisting(o->plan, "--plan");
     FlyOptions fly = o->fly;
-    if (!o->instances.empty())
-      for (double v : ParseNumbers(o->instances, std::count(o->instances.begin(), o->instances.end(), ',') + 1,
-                                   "--instances"))
-        fly.instances.push_back(static_cast<int>(v));
+    if (!o->instances.empty()) fly.instances = ParseIds(o->instances, "--instances");
     std::stringstream ss(o->classes);
     for (std::string c; std::getline(ss, c, ',');)
       if (!c.empty()) fly.classes.push_back(c);

@@ -1,4 +1,6 @@
 // The `mavis` command line: global flags, subcommand dispatch and the error-to-exit-code contract.
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
@@ -49,6 +51,15 @@ std::vector<double> ParseNumbers(const std::string& text, std::size_t count, con
   }
   MAVIS_CHECK_INPUT(values.size() == count, "{}: expected {} comma-separated numbers, got '{}'", flag, count, text);
   return values;
+}
+
+std::vector<int> ParseIds(const std::string& text, const std::string& flag) {
+  std::vector<int> ids;
+  for (double v : ParseNumbers(text, std::count(text.begin(), text.end(), ',') + 1, flag)) {
+    MAVIS_CHECK_INPUT(v == std::floor(v) && std::abs(v) < 1e9, "{}: '{}' is not a whole number in '{}'", flag, v, text);
+    ids.push_back(static_cast<int>(v));
+  }
+  return ids;
 }
 
 std::pair<double, double> ParseMetresDegrees(const std::string& text, const std::string& flag) {

@@ -141,8 +141,11 @@ void Setup(CLI::App& app) {
                      "Ground truth for metrics: blur_px above this should be dropped (default 3)");
   triage->add_option("--blur-band-px", to->blur_band_px,
                      "Metrics: frames within this of the blur threshold are ambiguous, reported apart (default 0.5)");
-  triage->callback([to, log_dir, out_dir] {
+  auto instances = std::make_shared<std::string>();
+  triage->add_option("--instances", *instances, "Score only the frames taken for these instance ids, comma-separated");
+  triage->callback([to, log_dir, out_dir, instances] {
     RequireExisting(*log_dir, "--log");
+    if (!instances->empty()) to->instances = ParseIds(*instances, "--instances");
     const std::filesystem::path out =
         out_dir->empty() ? std::filesystem::path(*log_dir) / "triage" : std::filesystem::path(*out_dir);
     const nlohmann::json m = RunTriage(*to, *log_dir, out);

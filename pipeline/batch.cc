@@ -20,6 +20,9 @@ const std::set<std::string> kKeys = {"name", "site", "survey", "segment", "insta
                                      "capture", "plan", "fly", "log", "triage", "refine", "splat"};
 // Keys of `log`, the post-flight source: a capture log (e.g. from `mavis import`) and what to model in it.
 const std::set<std::string> kLogKeys = {"path", "instances", "map", "site"};
+// Keys of `instances`: which detected instances are modelled, and whether the flight scans only
+// those ("selected") or every instance of the plan ("all").
+const std::set<std::string> kInstanceKeys = {"classes", "max", "fly"};
 
 std::string Joined(const std::set<std::string>& keys) {
   std::string out;
@@ -84,9 +87,10 @@ std::vector<Selected> SelectInstances(const nlohmann::json& config, const fs::pa
 nlohmann::json DemoConfig() {
   return {{"name", "demo"},
           {"site", {{"preset", "small"}, {"seed", 1}}},
-          {"instances", {{"classes", {"column"}}, {"max", 1}}},
-          // The autonomous flight: exploration, then a spiral scan at 0.5 m/s with one 640 × 480
-          // frame a second (the plan camera at half size): about three minutes of flight.
+          // The flight explores and scans every instance of the site (4 columns, 6 walls) at
+          // 0.5 m/s with one 640 × 480 frame a second (the plan camera at half size); the first
+          // column's frames are triaged, refined and modelled.
+          {"instances", {{"classes", {"column"}}, {"max", 1}, {"fly", "all"}}},
           {"fly", {{"capture", {{"fps", 1.0}}}}},
           // Ten matching partners a frame (24 by default) keep the refine stage to a few minutes.
           {"refine", {{"matching", {{"max_pairs_per_image", 10}}}}},
@@ -135,8 +139,16 @@ nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const fs::path
   MAVIS_CHECK_INPUT(!config.contains("fly") || out["capture"].empty(),
                     "batch config: with 'fly', camera options go in fly.capture");
   nlohmann::json& sel = out["instances"];
+  for (const auto& [key, value] : sel.items())
+    MAVIS_CHECK_INPUT(kInstanceKeys.count(key), "batch config: instances: unknown key '{}' (known: {})", key,
+                      Joined(kInstanceKeys));
   if (!sel.contains("classes")) sel["classes"] = {"column", "wall"};
   if (!sel.contains("max")) sel["max"] = 0;
+  if (!sel.contains("fly")) sel["fly"] = "selected";
+  MAVIS_CHECK_INPUT(sel["fly"] == "selected" || sel["fly"] == "all",
+                    "batch config: instances.fly must be 'selected' or 'all', got {}", sel["fly"].dump());
+  MAVIS_CHECK_INPUT(sel["fly"] == "selected" || config.contains("fly"),
+                    "batch config: instances.fly: all needs the autonomous flight ('fly')");
   MAVIS_CHECK_INPUT(sel["classes"].is_array(), "batch config: instances.classes must be a list such as [column, wall]");
   for (const auto& c : sel["classes"]) {
     MAVIS_CHECK_INPUT(c == "column" || c == "wall", "batch config: instances.classes: '{}' is not column or wall",
@@ -156,12 +168,14 @@ struct Inputs {
 };
 
 // triage<suffix> → refine<suffix> on one capture log (`log`: a "capture" stage or a "log"
-// file), refining the poses for `selected`, with the site and map in `occluders`.
-void AddTriageAndRefine(const nlohmann::json& config, const std::vector<Selected>& selected, const Inputs& log,
-                        const Inputs& occluders, const std::string& suffix, std::vector<StageSpec>* specs) {
+// file), refining the poses for `selected`, with the site and map in `occluders`. `triage`:
+// the triage stage's options.
+void AddTriageAndRefine(const nlohmann::json& config, const nlohmann::json& triage,
+                        const std::vector<Selected>& selected, const Inputs& log, const Inputs& occluders,
+                        const std::string& suffix, std::vector<StageSpec>* specs) {
   nlohmann::json instances = nlohmann::json::array();
   for (const auto& s : selected) instances.push_back(s.instance);
-  specs->push_back({"triage" + suffix, "triage", {{"triage", config["triage"]}}, log.deps, log.files});
+  specs->push_back({"triage" + suffix, "triage", {{"triage", triage}}, log.deps, log.files});
   StageSpec refine{"refine" + suffix, "refine", {{"refine", config["refine"]}, {"instances", instances}}, log.deps,
                    log.files};
   refine.deps["triage"] = "triage" + suffix;
@@ -211,7 +225,8 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
     Inputs occluders;
     for (const char* key : {"map", "site"})
       if (log.contains(key)) occluders.files[key] = log[key].get<std::string>();
-    AddTriageAndRefine(config, selected, {{}, {{"log", log["path"].get<std::string>()}}}, occluders, "", &specs);
+    AddTriageAndRefine(config, config["triage"], selected, {{}, {{"log", log["path"].get<std::string>()}}}, occluders,
+                       "", &specs);
     for (const auto& s : selected) AddSplat(config, s, "refine", &specs);
     add_report(&result);
     return result;
@@ -235,14 +250,19 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
   MAVIS_CHECK_INPUT(!selected.empty(), "segmentation found no instance of the classes {} to inspect",
                     config["instances"]["classes"].dump());
   if (raw_config.contains("fly")) {
-    // The autonomous flight: one plan and one mission over every selected instance.
+    // The autonomous flight: one plan and one mission over the selected instances, or over every
+    // instance of the plan with only the selected ones' frames triaged, refined and modelled.
+    nlohmann::json ids = nlohmann::json::array();
+    for (const auto& s : selected) ids.push_back(s.instance.at("id"));
+    const bool fly_all = config["instances"]["fly"] == "all";
     nlohmann::json fly = config["fly"];
-    fly["instances"] = nlohmann::json::array();
-    for (const auto& s : selected) fly["instances"].push_back(s.instance.at("id"));
+    fly["instances"] = fly_all ? nlohmann::json::array() : ids;
+    nlohmann::json triage = config["triage"];
+    if (fly_all) triage["instances"] = ids;
     specs.push_back({"plan", "plan", {{"plan", config["plan"]}}, {{"site", "site"}, {"survey", "survey"}, {"segment", "segment"}}, {}});
     specs.push_back({"fly", "fly", {{"fly", fly}},
                      {{"site", "site"}, {"survey", "survey"}, {"plan", "plan"}}, {}});
-    AddTriageAndRefine(config, selected, {{{"capture", "fly"}}, {}}, simulated, "", &specs);
+    AddTriageAndRefine(config, triage, selected, {{{"capture", "fly"}}, {}}, simulated, "", &specs);
     for (const auto& s : selected) AddSplat(config, s, "refine", &specs);
     add_report(&result);
     return result;
@@ -253,7 +273,7 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
     nlohmann::json orbit = config["orbit"];
     orbit["instance"] = s.site_instance;
     specs.push_back({"capture/" + n, "capture", {{"orbit", orbit}, {"capture", config["capture"]}}, {{"site", "site"}}, {}});
-    AddTriageAndRefine(config, {s}, {{{"capture", "capture/" + n}}, {}}, simulated, "/" + n, &specs);
+    AddTriageAndRefine(config, config["triage"], {s}, {{{"capture", "capture/" + n}}, {}}, simulated, "/" + n, &specs);
     AddSplat(config, s, "refine/" + n, &specs);
   }
   add_report(&result);

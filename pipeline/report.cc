@@ -64,10 +64,33 @@ std::vector<std::string> CopyFigures(const fs::path& dir, const std::string& suf
   return names;
 }
 
+// The fly stage's per-instance table: what was scanned and how much of each surface the kept
+// frames saw (flight.json's `instances`).
+std::string FlightTable(const std::string& id, const nlohmann::json& flight) {
+  if (!flight.contains("instances")) return "";
+  std::string rows;
+  for (const auto& i : flight["instances"]) {
+    const auto percent = [&](const char* key) {
+      return i.contains(key) ? fmt::format("{:.1f} %", 100 * i[key].get<double>()) : std::string("—");
+    };
+    rows += fmt::format("<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
+                        FormatValue(i.value("id", nlohmann::json())), FormatValue(i.value("class", nlohmann::json())),
+                        i.value("scanned", false) ? "yes" : "no",
+                        i.contains("scan") ? fmt::format("{:.1f}", i["scan"].value("length", 0.0)) : "—",
+                        i.value("frames", 0), percent("coverage"), percent("coverage_observable"));
+  }
+  return fmt::format("<h3>{}</h3>\n<p>{} collisions, min clearance {} m, {} s flown.</p>\n"
+                     "<table><tr><th>instance</th><th>class</th><th>scanned</th><th>scan (m)</th><th>frames</th>"
+                     "<th>coverage</th><th>coverage of the observable</th></tr>\n{}</table>\n",
+                     Escape(id), FormatValue(flight.value("collisions", nlohmann::json())),
+                     FormatValue(flight.value("min_clearance", nlohmann::json())),
+                     FormatValue(flight.value("duration", nlohmann::json())), rows);
+}
+
 }  // namespace
 
 nlohmann::json RunReportStage(const StageContext& ctx) {
-  std::string rows, figures;
+  std::string rows, figures, flights;
   int stages = 0;
   double seconds = 0;
   for (const auto& [id, dir] : ctx.inputs) {
@@ -80,6 +103,7 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
     std::string prefix = id + "_";
     std::replace(prefix.begin(), prefix.end(), '/', '_');
     const std::string type = manifest.value("type", "");
+    if (type == "fly") flights += FlightTable(id, manifest["metrics"]);
     std::vector<std::string> images;
     if (type == "triage") images = CopyFigures(dir, ".svg", 1, ctx.out_dir, prefix);
     if (type == "splat") images = CopyFigures(dir / "renders", ".png", 3, ctx.out_dir, prefix);
@@ -98,10 +122,11 @@ td,th{{border:1px solid #ccc;padding:4px 8px;vertical-align:top;text-align:left}
 <p>{} stages, {:.1f} s of stage time. Every stage's folder holds its manifest.json with parameters, input keys and outputs.</p>
 <table><tr><th>stage</th><th>key</th><th>seconds</th><th>metrics</th></tr>
 {}</table>
-<h2>Figures</h2>
+{}<h2>Figures</h2>
 {}</body></html>
 )",
-                                       stages, seconds, rows, figures);
+                                       stages, seconds, rows, flights.empty() ? "" : "<h2>Flight</h2>\n" + flights,
+                                       figures);
   WriteFileAtomic(ctx.out_dir / "index.html", html);
   return {{"stages", stages}, {"stage_seconds", seconds}};
 }

@@ -158,12 +158,12 @@ void RegisterBuiltinStages() {
     RegisterStageType({"survey", 2, RunSurveyStage});
     RegisterStageType({"segment", 3, RunSegmentStage});
     RegisterStageType({"capture", 3, RunCaptureStage});
-    RegisterStageType({"plan", 3, RunPlanStage});
-    RegisterStageType({"fly", 4, RunFlyStage});
-    RegisterStageType({"triage", 3, RunTriageStage});
+    RegisterStageType({"plan", 4, RunPlanStage});
+    RegisterStageType({"fly", 5, RunFlyStage});
+    RegisterStageType({"triage", 4, RunTriageStage});
     RegisterStageType({"refine", 2, RunRefineStage});
     RegisterStageType({"splat", 2, RunSplatStage});
-    RegisterStageType({"report", 1, RunReportStage});
+    RegisterStageType({"report", 2, RunReportStage});
   });
 }
 

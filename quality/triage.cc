@@ -316,6 +316,14 @@ nlohmann::json RunTriage(const TriageOptions& options, const std::filesystem::pa
   options.Check();
   const NiqeModel model = options.model.empty() ? DefaultNiqeModel() : LoadNiqeModel(options.model);
   CaptureLog log = ReadCaptureLog(log_dir);
+  const std::size_t logged = log.frames.size();
+  if (!options.instances.empty()) {
+    std::erase_if(log.frames, [&](const CaptureFrame& f) {
+      return std::find(options.instances.begin(), options.instances.end(), f.instance) == options.instances.end();
+    });
+    MAVIS_CHECK_INPUT(!log.frames.empty(), "triage: none of the {} frames of {} was taken for TriageOptions.instances {}",
+                      logged, log_dir.string(), nlohmann::json(options.instances).dump());
+  }
   std::stable_sort(log.frames.begin(), log.frames.end(),
                    [](const CaptureFrame& a, const CaptureFrame& b) { return a.timestamp < b.timestamp; });
   const std::size_t n = log.frames.size();
@@ -338,8 +346,10 @@ nlohmann::json RunTriage(const TriageOptions& options, const std::filesystem::pa
   const std::vector<FrameQuality> results = DecideTriage(ids, measures, options);
   nlohmann::json metrics = TriageMetrics(results, blur, options);
   metrics["model"] = model.source;
+  metrics["frames_other_instances"] = logged - n;  // not scored (TriageOptions.instances)
   WriteTriageOutputs(out_dir, results, options, metrics);
-  spdlog::info("triage: kept {} of {} frames ({} policy), outputs in {}", metrics["kept"].get<int>(), n, options.policy,
+  spdlog::info("triage: kept {} of {} frames ({} policy{}), outputs in {}", metrics["kept"].get<int>(), n,
+               options.policy, n < logged ? fmt::format("; {} of other instances not scored", logged - n) : "",
                out_dir.string());
   return metrics;
 }

@@ -40,11 +40,14 @@ struct TriageOptions {
   // metrics: frames with |blur_px - blur_threshold_px| <= this are ambiguous, counted apart from
   // precision and recall (the strict figures over all frames are reported as well)
   double blur_band_px = 0.5;
+  // Score only the frames taken for these instances (the log's frame tags); empty: every frame.
+  // A batch that flies more instances than it models triages (and so refines) only its own.
+  std::vector<int> instances;
   void Check() const;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TriageOptions, policy, model, analysis_width, s_dis, relative_threshold,
                                                 isotropy_veto, window, reference_quantile, niqe_outlier_ratio, fine_sigma,
-                                                tiles_x, tiles_y, blur_threshold_px, blur_band_px)
+                                                tiles_x, tiles_y, blur_threshold_px, blur_band_px, instances)
 
 // What is measured on one frame (independent of the other frames).
 struct FrameMeasures {
@@ -81,7 +84,7 @@ nlohmann::json TriageMetrics(const std::vector<FrameQuality>& results, const std
 void WriteTriageOutputs(const std::filesystem::path& out_dir, const std::vector<FrameQuality>& results,
                         const TriageOptions& options, const nlohmann::json& metrics);
 
-// The stage: reads the capture log in `log_dir`, measures every frame (in parallel), decides,
+// The stage: reads the capture log in `log_dir`, measures every frame (of `instances`, in parallel), decides,
 // writes the outputs and metrics.json to `out_dir`, returns the metrics.
 nlohmann::json RunTriage(const TriageOptions& options, const std::filesystem::path& log_dir,
                          const std::filesystem::path& out_dir);

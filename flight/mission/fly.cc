@@ -244,13 +244,13 @@ struct PlannerLog {
   }
 };
 
-// Surface samples of a column's sides or a wall's front face (site mesh faces of `instance`).
+// Surface samples of a column's sides or a wall's face towards `face` (site mesh faces of `instance`).
 struct SurfaceSamples {
   std::vector<Eigen::Vector3d> points, normals;
 };
 
-SurfaceSamples SampleInstanceSurface(const SiteMesh& mesh, const SiteInstance& instance, double density,
-                                     std::uint64_t seed) {
+SurfaceSamples SampleInstanceSurface(const SiteMesh& mesh, const SiteInstance& instance, const Eigen::Vector3d& face,
+                                     double density, std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> uniform(0.0, 1.0);
   SurfaceSamples out;
@@ -263,7 +263,7 @@ SurfaceSamples SampleInstanceSurface(const SiteMesh& mesh, const SiteInstance& i
     const double area = 0.5 * cross.norm();
     if (area < 1e-9) continue;
     const Eigen::Vector3d n = cross.normalized();
-    if (instance.label == Label::kWall ? n.dot(instance.normal.normalized()) < 0.7 : std::abs(n.z()) > 0.5) continue;
+    if (instance.label == Label::kWall ? n.dot(face.normalized()) < 0.7 : std::abs(n.z()) > 0.5) continue;
     // Stochastic rounding keeps the expected count exact for small faces.
     const double expected = area * density;
     int count = static_cast<int>(expected);
@@ -691,7 +691,10 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   for (std::size_t k = 0; k < scans.size(); ++k) {
     const SiteInstance* truth = MatchSiteInstance(site.instances, scans[k]->instance);
     if (!truth) continue;
-    const SurfaceSamples samples = SampleInstanceSurface(site.mesh, *truth, options.coverage_density, 17 + truth->id);
+    // A wall is scored on the face the plan scanned: the detected free side, which for a partition
+    // wall free on both sides need not be the face the site calls its front.
+    const SurfaceSamples samples = SampleInstanceSurface(site.mesh, *truth, scans[k]->instance.normal,
+                                                         options.coverage_density, 17 + truth->id);
     const std::vector<std::uint8_t> seen = Coverage(
         samples, log.camera, kept_poses, scans[k]->distance * (1.0 + options.gsd_tolerance), lidar.raycaster());
     std::vector<std::uint8_t> observable;

@@ -40,6 +40,21 @@ void SafeBand(const std::vector<SiteInstance>& instances, double z_min, double z
                     ground, options.ground_margin, roof, options.roof_margin);
 }
 
+namespace {
+
+// The height of a floor or roof from its points' heights: the q-quantile of those within
+// kSurfaceSlab of their median. What the segmentation merged into the surface but hangs below
+// the roof or stands on the floor (pipes, lights, crates) is left out: it is an obstacle, which
+// the world model keeps the drone away from, not the surface that bounds the band.
+constexpr double kSurfaceSlab = 0.15;  // m, well above the map's noise on a plane
+double SurfaceLevel(std::vector<double> z, double q) {
+  const double median = Quantile(z, 0.5);
+  std::erase_if(z, [&](double v) { return std::abs(v - median) > kSurfaceSlab; });
+  return Quantile(std::move(z), q);
+}
+
+}  // namespace
+
 void LocalSafeBand(const SiteInstance& instance, double reach, const std::vector<SiteInstance>& instances,
                    const std::map<int, std::vector<Eigen::Vector3d>>& instance_points, const ScanPathOptions& options,
                    double* h_min, double* h_max) {
@@ -54,8 +69,8 @@ void LocalSafeBand(const SiteInstance& instance, double reach, const std::vector
       if ((p.head<2>().array() >= lo.array()).all() && (p.head<2>().array() <= hi.array()).all())
         (i.label == Label::kGround ? ground : roof).push_back(p.z());
   }
-  const double low = ground.empty() ? *h_min : Quantile(std::move(ground), 0.98) + options.ground_margin;
-  const double high = roof.empty() ? *h_max : Quantile(std::move(roof), 0.02) - options.roof_margin;
+  const double low = ground.empty() ? *h_min : SurfaceLevel(std::move(ground), 0.98) + options.ground_margin;
+  const double high = roof.empty() ? *h_max : SurfaceLevel(std::move(roof), 0.02) - options.roof_margin;
   // Widen only: the global band, from the instances' extents, is the most conservative one; noise on the
   // map's floor and roof points would otherwise narrow it by centimetres everywhere.
   *h_min = std::min(*h_min, low);

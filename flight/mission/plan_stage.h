@@ -71,9 +71,11 @@ void SafeBand(const std::vector<SiteInstance>& instances, double z_min, double z
 
 // The safe band around `instance`: [h_min, h_max] (the global band, in and out) widened to the ground
 // and roof instances' points within `reach` of its footprint (the 98 % quantile of the ground's heights
-// plus the ground margin, the 2 % quantile of the roof's minus the roof margin). The global band comes
-// from the instances' extents, so a raised floor in one corner (the `paper` site's 1.2 m loading dock)
-// lifts it everywhere; locally it holds only beside the dock.
+// plus the ground margin, the 2 % quantile of the roof's minus the roof margin, each over the points
+// within 0.15 m of their median, so clutter merged into the roof or floor instance does not count).
+// The global band comes from the instances' extents, so a raised floor in one corner (the `paper`
+// site's 1.2 m loading dock) lifts it everywhere; locally it holds only where the dock is most of the
+// floor points.
 void LocalSafeBand(const SiteInstance& instance, double reach, const std::vector<SiteInstance>& instances,
                    const std::map<int, std::vector<Eigen::Vector3d>>& instance_points, const ScanPathOptions& options,
                    double* h_min, double* h_max);

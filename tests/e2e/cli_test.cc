@@ -66,6 +66,13 @@ TEST(Cli, BadConfigKeyNamesTheKey) {
   EXPECT_EQ(Lines(r.err), 1) << r.err;
 }
 
+TEST(Cli, InstanceIdsAreWholeNumbers) {
+  const auto r = RunMavis("triage --log " + fs::temp_directory_path().string() + " --instances 101,2.5");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--instances: '2.5' is not a whole number in '101,2.5'"), std::string::npos) << r.err;
+  EXPECT_EQ(Lines(r.err), 1) << r.err;
+}
+
 TEST(Cli, BadThreadsValue) {
   const auto r = RunMavis("--threads -3 status --work /tmp");
   EXPECT_EQ(r.exit_code, 2);

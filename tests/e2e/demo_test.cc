@@ -1,5 +1,5 @@
-// `mavis demo` twice: the first run does everything, the second finds every stage cached and
-// `mavis status` then lists every stage as cached.
+// `mavis demo` twice: the first run flies the whole site and models one column, the second finds
+// every stage cached and `mavis status` then lists every stage as cached.
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -7,6 +7,7 @@
 #include <string>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "tests/e2e/run_command.h"
 
@@ -37,6 +38,31 @@ TEST(Demo, SecondRunIsAllCached) {
       masked += text.find("\"psnr_masked\"") != std::string::npos;
     }
   EXPECT_GE(masked, 1);
+  // The flight scanned every instance of the site without touching it (flight.json). Coverage is a
+  // regression guard below the 95 % goal: planned from the segmented instances, the north wall's
+  // strip behind its upper pipe run stays at 94 % (docs/flight.md).
+  int flights = 0;
+  for (const auto& e : fs::recursive_directory_iterator(work / "fly"))
+    if (e.path().filename() == "flight.json") {
+      ++flights;
+      std::ifstream in(e.path());
+      const nlohmann::json flight = nlohmann::json::parse(in);
+      EXPECT_EQ(flight["collisions"], 0);
+      EXPECT_EQ(flight["instances"].size(), 10u);
+      for (const auto& i : flight["instances"]) {
+        EXPECT_TRUE(i["scanned"].get<bool>()) << i["id"];
+        EXPECT_GE(i["coverage"].get<double>(), 0.9) << i["id"];
+      }
+    }
+  EXPECT_EQ(flights, 1);
+  bool report_has_flight = false;
+  for (const auto& e : fs::recursive_directory_iterator(work / "report"))
+    if (e.path().filename() == "index.html") {
+      std::ifstream in(e.path());
+      const std::string html((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      report_has_flight = html.find("<h2>Flight</h2>") != std::string::npos;
+    }
+  EXPECT_TRUE(report_has_flight);
 
   t0 = std::chrono::steady_clock::now();
   const auto second = RunMavis("demo --work " + work.string());

@@ -92,6 +92,30 @@ TEST(PlanStage, LocalSafeBandIgnoresARaisedFloorElsewhere) {
   EXPECT_NEAR(h_min, 1.2 + options.ground_margin, 1e-9);
 }
 
+TEST(PlanStage, LocalSafeBandLeavesOutClutterMergedIntoTheRoof) {
+  // The segmentation put a pipe run (z 6.2, a fifth of the roof points near the column) into the
+  // roof instance: the band still reaches up to the roof plane, the world model avoids the pipe.
+  std::vector<SiteInstance> instances(2);
+  instances[0].id = 1, instances[0].label = Label::kGround;
+  instances[1].id = 2, instances[1].label = Label::kRoof;
+  std::map<int, std::vector<Eigen::Vector3d>> points;
+  for (int i = 0; i <= 40; ++i)
+    for (int j = 0; j <= 40; ++j) {
+      const double x = 0.25 * i, y = 0.25 * j;
+      points[1].emplace_back(x, y, 0.0);
+      points[2].emplace_back(x, y, 7.0 + 0.01 * ((i + j) % 3 - 1));
+      if (j % 5 == 0) points[2].emplace_back(x, y, 6.2);
+    }
+  ScanPathOptions options;
+  SiteInstance c;
+  c.id = 101, c.label = Label::kColumn;
+  c.bbox_min = Eigen::Vector3d(4.7, 4.7, 0), c.bbox_max = Eigen::Vector3d(5.3, 5.3, 7);
+  double h_min = 1.0, h_max = 5.0;
+  LocalSafeBand(c, 2.0, instances, points, options, &h_min, &h_max);
+  EXPECT_NEAR(h_min, options.ground_margin, 1e-9);
+  EXPECT_NEAR(h_max, 6.99 - options.roof_margin, 1e-9);
+}
+
 TEST(PlanStage, RejectsAnEmptySafeBand) {
   double lo, hi;
   ScanPathOptions options;

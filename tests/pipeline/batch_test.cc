@@ -76,6 +76,19 @@ TEST_F(BatchConfig, FlyExcludesTheScriptedOrbit) {
   EXPECT_EQ(ErrorOf([&] { CheckBatchOptions(NormalizeBatchConfig(DemoConfig(), dir_)); }), "");
 }
 
+TEST_F(BatchConfig, InstancesFlyIsSelectedOrAllAndNeedsTheFlight) {
+  EXPECT_EQ(NormalizeBatchConfig(nlohmann::json::object(), dir_)["instances"]["fly"], "selected");
+  EXPECT_EQ(NormalizeBatchConfig(DemoConfig(), dir_)["instances"]["fly"], "all");
+  EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"fly", nullptr}, {"instances", {{"fly", "every"}}}}, dir_); })
+                .find("instances.fly must be 'selected' or 'all', got \"every\""),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"instances", {{"fly", "all"}}}}, dir_); }).find("needs the autonomous flight"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"instances", {{"clases", {"wall"}}}}}, dir_); })
+                .find("instances: unknown key 'clases'"),
+            std::string::npos);
+}
+
 TEST(StageOptions, PartialNestedOptionsKeepTheEnclosingDefaults) {
   const nlohmann::json given = {{"capture", {{"fps", 1.0}}}, {"scan_speed", 0.4}};
   const FlyOptions fly = ParseOptions<FlyOptions>(&given, "test");

@@ -2,6 +2,7 @@
 #include <cmath>
 #include <filesystem>
 #include <random>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -232,6 +233,7 @@ TEST(Triage, RunsOnACaptureLog) {
       f.timestamp = 0.1 * i;
       f.exposure = 0.01;
       f.blur_px = flight.blur_px[i];
+      f.instance = i < 20 ? 1 : 2;
       writer.AddFrame(f, flight.frames[i]);
     }
     CaptureLog meta;
@@ -255,6 +257,22 @@ TEST(Triage, RunsOnACaptureLog) {
   const std::string csv = ReadTextFile(dir / "out" / "quality.csv");
   EXPECT_EQ(csv.substr(0, csv.find('\n')), "frame,niqe,niqe_norm,sharpness,relative_sharpness,keep,reason");
   EXPECT_EQ(static_cast<int>(std::count(keep.begin(), keep.end(), '\n')), m["kept"].get<int>());
+
+  // Only the frames taken for the chosen instances are scored; a choice matching none is an error.
+  TriageOptions only2 = options;
+  only2.instances = {2};
+  const nlohmann::json m2 = RunTriage(only2, dir / "log", dir / "out_2");
+  EXPECT_EQ(m2["frames"], 10);
+  EXPECT_EQ(m2["frames_other_instances"], 20);
+  std::istringstream kept2(ReadTextFile(dir / "out_2" / "keep.txt"));
+  for (int id; kept2 >> id;) EXPECT_GE(id, 120);
+  only2.instances = {7};
+  try {
+    RunTriage(only2, dir / "log", dir / "out_7");
+    ADD_FAILURE() << "no error for instances no frame was taken for";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("TriageOptions.instances [7]"), std::string::npos) << e.what();
+  }
 
   // A truncated frame stops the stage with an error naming it, before any output is written.
   const std::filesystem::path frame = CollectImages({dir / "log"}).at(3);

@@ -1,16 +1,19 @@
 #!/usr/bin/env bash
-# The inspection flight over the `small` site from its LiDAR survey map: site, survey, plan and fly,
-# then flight.json with the plan's summary, the wall-clock time and the machine, written to
-# benchmarks/results/fly_small.json. Usage: benchmarks/flight/fly_small.sh [build dir] [work dir]
+# The inspection flight over a generated site (preset small or paper, seed 1) from its LiDAR survey
+# map: site, survey, plan and fly, then flight.json with the plan's summary, the wall-clock times
+# and the machine, written to benchmarks/results/fly_<preset>.json.
+# Usage: benchmarks/flight/fly_site.sh [preset] [build dir] [work dir]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
-build=$(cd "${1:-$root/build}" && pwd)
-work=${2:-$(mktemp -d /tmp/mavis_fly_small.XXXXXX)}
+preset=${1:-small}
+build=$(cd "${2:-$root/build}" && pwd)
+work=${3:-$(mktemp -d "/tmp/mavis_fly_$preset.XXXXXX")}
 mavis="$build/mavis"
 mkdir -p "$work"
 cd "$work"
 load_start=$(cut -d' ' -f1 /proc/loadavg)
-"$mavis" --quiet site generate --preset small --out site
+"$mavis" --quiet site generate --preset "$preset" --out site
+ts=$(date +%s.%N)
 "$mavis" --quiet survey --site site --out survey
 t0=$(date +%s.%N)
 "$mavis" --quiet plan --site site --out plan
@@ -19,9 +22,10 @@ t1=$(date +%s.%N)
 t2=$(date +%s.%N)
 load_end=$(cut -d' ' -f1 /proc/loadavg)
 cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
-python3 - "$t0" "$t1" "$t2" "$cpu" "$(nproc)" "$load_start" "$load_end" > "$root/benchmarks/results/fly_small.json" <<'PY'
+out="$root/benchmarks/results/fly_$preset.json"
+python3 - "$ts" "$t0" "$t1" "$t2" "$cpu" "$(nproc)" "$load_start" "$load_end" "$preset" > "$out.tmp" <<'PY'
 import json, sys
-t0, t1, t2 = map(float, sys.argv[1:4])
+ts, t0, t1, t2 = map(float, sys.argv[1:5])
 flight = json.load(open("log/flight.json"))
 plan = json.load(open("plan/plan.json"))
 flight["plan_summary"] = {
@@ -29,16 +33,18 @@ flight["plan_summary"] = {
     "per_instance": [{"id": p["id"], "waypoints": p["waypoints"], "scan_length": p["scan_length"],
                       "check_and_replan": p["check_and_replan"], "hidden_views": p["hidden_views"]}
                      for p in plan["order"]]}
+flight["survey_seconds"] = round(t0 - ts, 2)
 flight["plan_seconds"] = round(t1 - t0, 2)
 flight["fly_seconds"] = round(t2 - t1, 2)
-flight["machine"] = {"cpu": sys.argv[4], "cores": int(sys.argv[5]),
-                     "load_start": float(sys.argv[6]), "load_end": float(sys.argv[7])}
-flight["command"] = ("mavis site generate --preset small --out site && mavis survey --site site --out survey && "
+flight["machine"] = {"cpu": sys.argv[5], "cores": int(sys.argv[6]),
+                     "load_start": float(sys.argv[7]), "load_end": float(sys.argv[8])}
+flight["command"] = (f"mavis site generate --preset {sys.argv[9]} --out site && mavis survey --site site --out survey && "
                      "mavis plan --site site --out plan && "
                      "mavis fly --site site --plan plan --out log --camera-scale 0.25 --fps 1 --subframes 2")
 print(json.dumps(flight, indent=2))
 PY
-python3 - "$root/benchmarks/results/fly_small.json" <<'PY'
+mv "$out.tmp" "$out"
+python3 - "$out" <<'PY'
 import json, sys
 j = json.load(open(sys.argv[1]))
 print(f"plan {j['plan_seconds']} s, fly {j['fly_seconds']} s, collisions {j['collisions']}, "
