@@ -437,7 +437,10 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   std::vector<Eigen::Vector3d> prior_points;
   prior_points.reserve(prior.size());
   for (const auto& p : prior.points) prior_points.push_back(p.cast<double>());
-  const VoxelMap world = BuildWorldModel(prior_points, 0.1, options.inflation);
+  // LiDAR returns add what the prior map lacks (AddObstacles, after every frame); nothing is
+  // planned outside the map's extent.
+  VoxelMap world = BuildWorldModel(prior_points, 0.1, options.inflation);
+  world.CloseAtExtent();
   VoxelMap task_map(world.resolution());
 
   TrajectoryOptions transit_options = options.trajectory, scan_options = options.trajectory;
@@ -469,15 +472,19 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
     const Trajectory world_from_lidar(std::move(t), std::move(poses));
     const double frame_period = 1.0 / lidar_options.frame_rate;
     period = std::max(period, frame_period);
-    std::vector<Eigen::Vector3d> returns;
+    std::vector<Eigen::Vector3d> returns, hits;
     for (double t0 = world_from_lidar.start_time(); t0 + frame_period <= world_from_lidar.end_time() + 1e-9;
          t0 += period) {
       const LidarFrame frame = lidar.Scan(world_from_lidar, t0);
       returns.clear();
-      for (std::size_t i = 0; i < frame.size(); i += options.lidar_ray_stride)
+      hits.clear();
+      const Eigen::Vector3d origin = world_from_lidar.Sample(t0 + frame_period / 2).translation;
+      for (std::size_t i = 0; i < frame.size(); i += options.lidar_ray_stride) {
         returns.push_back(world_from_lidar.Sample(frame.times[i]) * frame.points[i].cast<double>());
-      UpdateTaskMap(&task_map, world_from_lidar.Sample(t0 + frame_period / 2).translation, returns,
-                    options.exploration);
+        if ((returns.back() - origin).norm() <= options.exploration.max_range) hits.push_back(returns.back());
+      }
+      UpdateTaskMap(&task_map, origin, returns, options.exploration);
+      world.AddObstacles(hits, options.inflation);
       ++lidar_frames_used;
     }
   };
@@ -648,14 +655,19 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
 
   // Contacts of the flown body with the true geometry (entering a contact counts once).
   int collisions = 0;
+  nlohmann::json contacts = nlohmann::json::array();  // where each contact began
   double min_clearance = std::numeric_limits<double>::infinity();
   bool in_contact = false;
   const int stride = std::max(1, static_cast<int>(options.record_rate / 20.0));
   for (std::size_t i = 0; i < sim.flown().size(); i += stride) {
-    const double c = lidar.raycaster().Clearance(sim.flown()[i].translation, 2.0);
+    const Eigen::Vector3d& p = sim.flown()[i].translation;
+    const double c = lidar.raycaster().Clearance(p, 2.0);
     min_clearance = std::min(min_clearance, c);
     const bool contact = c < options.body_radius;
-    if (contact && !in_contact) ++collisions;
+    if (contact && !in_contact) {
+      ++collisions;
+      contacts.push_back({{"time", sim.times()[i]}, {"position", {p.x(), p.y(), p.z()}}, {"clearance", c}});
+    }
     in_contact = contact;
   }
 
@@ -730,6 +742,7 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   j["site"] = site_dir.string();
   j["plan"] = plan_dir.string();
   j["collisions"] = collisions;
+  j["contacts"] = contacts;
   j["min_clearance"] = min_clearance;
   j["body_radius"] = options.body_radius;
   j["duration"] = flight_seconds;

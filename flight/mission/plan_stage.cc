@@ -277,7 +277,8 @@ nlohmann::json PlanFromFiles(const PlanOptions& options, const Camera& camera, c
     z_max = std::max(z_max, points.back().z());
   }
   MAVIS_CHECK_INPUT(!points.empty(), "plan: the prior map has no points");
-  const VoxelMap world = BuildWorldModel(points, options.resolution, options.inflation);
+  VoxelMap world = BuildWorldModel(points, options.resolution, options.inflation);
+  world.CloseAtExtent();  // a building's map: nothing to plan for outside it
   const MissionPlan plan = PlanMission(instances, camera, instance_points, world, points, z_min, z_max, options);
   MAVIS_CHECK_INPUT(!plan.instances.empty(), "{}: no column or wall instances to plan for", instances_file.string());
   WritePlan(plan, camera, options, out_dir);

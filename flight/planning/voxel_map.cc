@@ -23,6 +23,7 @@ void VoxelMap::Clear() {
   size_ = 0;
   lo_ = Eigen::Vector3i::Constant(1);
   hi_ = Eigen::Vector3i::Zero();
+  closed_ = false;
 }
 
 Eigen::AlignedBox3d VoxelMap::Extent() const {
@@ -90,6 +91,30 @@ void VoxelMap::InsertOccupied(const std::vector<Eigen::Vector3d>& points) {
 }
 
 void VoxelMap::Inflate(double radius) {
+  std::vector<Eigen::Vector3i> occupied;
+  ForEach([&](const Eigen::Vector3i& index, VoxelState state) {
+    if (state == VoxelState::kOccupied) occupied.push_back(index);
+  });
+  InflateAround(occupied, radius);
+}
+
+void VoxelMap::AddObstacles(const std::vector<Eigen::Vector3d>& points, double radius) {
+  std::vector<Eigen::Vector3i> added;
+  for (const auto& p : points) {
+    const Eigen::Vector3i v = Index(p);
+    if (Get(v) == VoxelState::kOccupied) continue;
+    Set(v, VoxelState::kOccupied);
+    added.push_back(v);
+  }
+  InflateAround(added, radius);
+}
+
+void VoxelMap::CloseAtExtent() {
+  closed_ = size_ > 0;
+  bound_lo_ = lo_, bound_hi_ = hi_;
+}
+
+void VoxelMap::InflateAround(const std::vector<Eigen::Vector3i>& occupied, double radius) {
   if (radius <= 0) return;
   const int k = static_cast<int>(std::ceil(radius * inv_resolution_));
   std::vector<Eigen::Vector3i> offsets;
@@ -98,10 +123,6 @@ void VoxelMap::Inflate(double radius) {
       for (int z = -k; z <= k; ++z)
         if ((x * x + y * y + z * z) * resolution_ * resolution_ <= radius * radius + 1e-12 && (x || y || z))
           offsets.emplace_back(x, y, z);
-  std::vector<Eigen::Vector3i> occupied;
-  ForEach([&](const Eigen::Vector3i& index, VoxelState state) {
-    if (state == VoxelState::kOccupied) occupied.push_back(index);
-  });
   for (const auto& o : occupied)
     for (const auto& d : offsets) {
       const Eigen::Vector3i v = o + d;

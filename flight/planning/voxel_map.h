@@ -35,6 +35,8 @@ class VoxelMap {
   }
 
   VoxelState Get(const Eigen::Vector3i& index) const {
+    if (closed_ && ((index.array() < bound_lo_.array()).any() || (index.array() > bound_hi_.array()).any()))
+      return VoxelState::kOccupied;
     const std::uint64_t key = Pack(index);
     const std::size_t mask = keys_.size() - 1;
     for (std::size_t b = Bucket(index);; b = (b + 1) & mask) {
@@ -57,6 +59,13 @@ class VoxelMap {
   void InsertOccupied(const std::vector<Eigen::Vector3d>& points);
   // Marks every unknown or free voxel within `radius` of an occupied one as inflated.
   void Inflate(double radius);
+  // Obstacles seen after the map was built (LiDAR returns): their voxels become occupied, and those
+  // that were not occupied before are inflated by `radius`.
+  void AddObstacles(const std::vector<Eigen::Vector3d>& points, double radius);
+  // From now on every voxel outside the current Extent() counts as occupied: the prior map closes
+  // the world, so no route leaves it through a gap in the map (a hole in the floor under a pallet,
+  // the far side of a wall the survey never saw).
+  void CloseAtExtent();
   // Ray casting (Amanatides–Woo): voxels from `origin` to `end` become free unless occupied,
   // the end voxel becomes occupied when `hit` (a LiDAR return) and free otherwise (max range).
   void InsertRay(const Eigen::Vector3d& origin, const Eigen::Vector3d& end, bool hit = true);
@@ -100,6 +109,9 @@ class VoxelMap {
   std::size_t size_ = 0;
   int bits_ = 0;
   Eigen::Vector3i lo_ = Eigen::Vector3i::Constant(1), hi_ = Eigen::Vector3i::Zero();  // index bounds of the stored voxels (when size_ > 0)
+  bool closed_ = false;  // CloseAtExtent: outside [bound_lo_, bound_hi_] is occupied
+  Eigen::Vector3i bound_lo_ = Eigen::Vector3i::Zero(), bound_hi_ = Eigen::Vector3i::Zero();
+  void InflateAround(const std::vector<Eigen::Vector3i>& occupied, double radius);
 };
 
 // World model from a prior map: occupied at the points, inflated within `inflation` metres.

@@ -52,6 +52,30 @@ TEST(VoxelMap, InflationMarksTheBall) {
   EXPECT_FALSE(map.Blocked(Eigen::Vector3d(0.45, 0.05, 0.05)));
 }
 
+TEST(VoxelMap, AClosedMapHasNoRouteOutsideIt) {
+  // A wall at x = 2 m across the whole extent of the map (y −0.5…4.5 m, z −0.5…2 m): the only
+  // routes between its sides leave the mapped volume.
+  VoxelMap map(0.1);
+  for (int y = -5; y <= 45; ++y)
+    for (int z = -5; z <= 20; ++z) map.Set(Eigen::Vector3i(20, y, z), VoxelState::kOccupied);
+  map.Set(Eigen::Vector3i(0, 0, 0), VoxelState::kOccupied);
+  map.Set(Eigen::Vector3i(40, 0, 0), VoxelState::kOccupied);
+  AStar astar;
+  const Eigen::Vector3d start(1.05, 2.05, 0.75), goal(3.05, 2.05, 0.75);
+  EXPECT_TRUE(astar.Search(map, start, goal).found);
+  map.CloseAtExtent();
+  EXPECT_FALSE(astar.Search(map, start, goal).found);
+  EXPECT_TRUE(map.Blocked(Eigen::Vector3d(1.05, 2.05, -0.65)));
+  EXPECT_TRUE(map.Blocked(Eigen::Vector3d(1.05, 2.05, 2.15)));
+  EXPECT_FALSE(map.Blocked(start));
+  // An obstacle seen later is occupied and inflated, the closed bounds stay.
+  map.AddObstacles({Eigen::Vector3d(1.05, 1.05, 0.75)}, 0.2);
+  EXPECT_EQ(map.Get(Eigen::Vector3d(1.05, 1.05, 0.75)), VoxelState::kOccupied);
+  EXPECT_EQ(map.Get(Eigen::Vector3d(1.25, 1.05, 0.75)), VoxelState::kInflated);
+  EXPECT_FALSE(map.Blocked(Eigen::Vector3d(1.45, 1.05, 0.75)));
+  EXPECT_TRUE(map.Blocked(Eigen::Vector3d(1.05, 2.05, 2.15)));
+}
+
 TEST(VoxelMap, RayCastingFreesTheRayAndMarksTheHit) {
   VoxelMap map(0.1);
   const Eigen::Vector3d origin(0.05, 0.05, 0.05), hit(1.23, 0.71, -0.38);
