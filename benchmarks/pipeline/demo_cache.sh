@@ -1,10 +1,17 @@
 #!/usr/bin/env bash
 # Times `mavis demo` cold and again warm (every stage cached) and writes
-# benchmarks/results/pipeline_demo.json. Usage: benchmarks/pipeline/demo_cache.sh [build dir]
+# benchmarks/results/pipeline_demo.json. Usage: benchmarks/pipeline/demo_cache.sh [build dir] [work dir]
+# (a given work dir must be new or empty and is kept, with every stage's outputs; else a temporary one).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
 build=${1:-$root/build}
-work=$(mktemp -d /tmp/mavis_demo_bench.XXXXXX)
+work=${2:-}
+keep=${work:+1}
+if [ -n "$keep" ] && [ -n "$(ls -A "$work" 2>/dev/null)" ]; then
+  echo "demo_cache.sh: $work is not empty (cached stages would make the cold run warm)" >&2
+  exit 2
+fi
+work=${work:-$(mktemp -d /tmp/mavis_demo_bench.XXXXXX)}
 t0=$(date +%s.%N)
 "$build/mavis" --quiet demo --work "$work" > /dev/null
 t1=$(date +%s.%N)
@@ -20,4 +27,4 @@ print(json.dumps({"benchmark": "mavis demo, cold then cached",
                   "ratio": round((t2 - t1) / (t1 - t0), 4)}, indent=2))
 PY
 cat "$root/benchmarks/results/pipeline_demo.json"
-rm -rf "$work"
+[ -n "$keep" ] || rm -rf "$work"

@@ -278,6 +278,32 @@ SurfaceSamples SampleInstanceSurface(const SiteMesh& mesh, const SiteInstance& i
   return out;
 }
 
+// Drops the samples on faces that lie inside another solid (a pilaster's back against its wall, a
+// column's top inside a roof beam): not surface anyone could see. Such a sample's ray along its
+// normal leaves through a face that points the same way (the inside of the other solid).
+void DropEmbeddedSamples(const SiteMesh& mesh, const SiteRaycaster& raycaster, SurfaceSamples* samples) {
+  const std::size_t n = samples->points.size();
+  std::vector<Eigen::Vector3f> origins(n), directions(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    directions[i] = samples->normals[i].cast<float>();
+    origins[i] = (samples->points[i] + 0.002 * samples->normals[i]).cast<float>();
+  }
+  std::vector<float> distance(n);
+  std::vector<std::uint32_t> face(n);
+  raycaster.Intersect(n, origins.data(), directions.data(), 0.0f, 1.0f, distance.data(), face.data());
+  SurfaceSamples kept;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (face[i] != kNoHit) {
+      const auto& f = mesh.faces[face[i]];
+      const Eigen::Vector3f a = mesh.vertices[f[0]], b = mesh.vertices[f[1]], c = mesh.vertices[f[2]];
+      if ((b - a).cross(c - a).dot(directions[i]) > 0) continue;
+    }
+    kept.points.push_back(samples->points[i]);
+    kept.normals.push_back(samples->normals[i]);
+  }
+  *samples = std::move(kept);
+}
+
 // Per ray, 1 when it reaches `range` (within 2 cm) before the mesh: its end point is not occluded.
 // `distance` and `face` are scratch buffers kept by the caller across batches.
 void Unoccluded(const SiteRaycaster& raycaster, const std::vector<Eigen::Vector3f>& origins,
@@ -705,8 +731,11 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
     if (!truth) continue;
     // A wall is scored on the face the plan scanned: the detected free side, which for a partition
     // wall free on both sides need not be the face the site calls its front.
-    const SurfaceSamples samples = SampleInstanceSurface(site.mesh, *truth, scans[k]->instance.normal,
-                                                         options.coverage_density, 17 + truth->id);
+    SurfaceSamples samples = SampleInstanceSurface(site.mesh, *truth, scans[k]->instance.normal,
+                                                   options.coverage_density, 17 + truth->id);
+    const std::size_t sampled = samples.points.size();
+    DropEmbeddedSamples(site.mesh, lidar.raycaster(), &samples);
+    instances_json[k]["coverage_embedded_samples"] = sampled - samples.points.size();
     const std::vector<std::uint8_t> seen = Coverage(
         samples, log.camera, kept_poses, scans[k]->distance * (1.0 + options.gsd_tolerance), lidar.raycaster());
     std::vector<std::uint8_t> observable;
