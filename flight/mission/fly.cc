@@ -463,10 +463,8 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   std::vector<Eigen::Vector3d> prior_points;
   prior_points.reserve(prior.size());
   for (const auto& p : prior.points) prior_points.push_back(p.cast<double>());
-  // LiDAR returns add what the prior map lacks (AddObstacles, after every frame); nothing is
-  // planned outside the map's extent.
-  VoxelMap world = BuildWorldModel(prior_points, 0.1, options.inflation);
-  world.CloseAtExtent();
+  // LiDAR returns add what the prior map lacks (AddObstacles, after every frame).
+  VoxelMap world = PriorWorldModel(prior_points, 0.1, options.inflation);
   VoxelMap task_map(world.resolution());
 
   TrajectoryOptions transit_options = options.trajectory, scan_options = options.trajectory;

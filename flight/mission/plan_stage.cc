@@ -253,6 +253,12 @@ std::vector<SiteInstance> ReadInstancesFile(const std::filesystem::path& file) {
   return out;
 }
 
+VoxelMap PriorWorldModel(const std::vector<Eigen::Vector3d>& points, double resolution, double inflation) {
+  VoxelMap world = BuildWorldModel(points, resolution, inflation);
+  world.CloseAtExtent();
+  return world;
+}
+
 nlohmann::json PlanFromFiles(const PlanOptions& options, const Camera& camera, const std::filesystem::path& site_dir,
                              const std::filesystem::path& instances_file, const std::filesystem::path& map_file,
                              const std::filesystem::path& out_dir) {
@@ -277,8 +283,7 @@ nlohmann::json PlanFromFiles(const PlanOptions& options, const Camera& camera, c
     z_max = std::max(z_max, points.back().z());
   }
   MAVIS_CHECK_INPUT(!points.empty(), "plan: the prior map has no points");
-  VoxelMap world = BuildWorldModel(points, options.resolution, options.inflation);
-  world.CloseAtExtent();  // a building's map: nothing to plan for outside it
+  const VoxelMap world = PriorWorldModel(points, options.resolution, options.inflation);
   const MissionPlan plan = PlanMission(instances, camera, instance_points, world, points, z_min, z_max, options);
   MAVIS_CHECK_INPUT(!plan.instances.empty(), "{}: no column or wall instances to plan for", instances_file.string());
   WritePlan(plan, camera, options, out_dir);

@@ -100,6 +100,10 @@ const SiteInstance* MatchSiteInstance(const std::vector<SiteInstance>& site_inst
 // The instances of an instances.json (segment's) or site.json; throws InputError naming the entry.
 std::vector<SiteInstance> ReadInstancesFile(const std::filesystem::path& file);
 
+// The world model of a building's prior map, as `plan` and `fly` build it: BuildWorldModel closed at
+// its extent (VoxelMap::CloseAtExtent), so nothing is planned outside the mapped building.
+VoxelMap PriorWorldModel(const std::vector<Eigen::Vector3d>& points, double resolution, double inflation);
+
 // The whole `plan` stage from files: the instances of `instances_file`, wall points from the
 // segments.ply beside it (else the map's instance ids), the prior map (LoadPriorMap), and
 // WritePlan into `out_dir`. Returns a summary (instances, scan and transit lengths, D).
