@@ -14,15 +14,22 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 
 option(MAVIS_NATIVE "Tune for this CPU (-march=native) instead of x86-64-v3" OFF)
 option(ASAN "Build with AddressSanitizer and UBSan" OFF)
+option(TSAN "Build with ThreadSanitizer (docs/testing.md)" OFF)
 option(MAVIS_BENCHMARKS "Build Google Benchmark kernels" ON)
+option(MAVIS_FUZZ "Build only the libFuzzer targets of tests/fuzz (clang; docs/fuzzing.md)" OFF)
 
 # Modules may only include from modules below them in the layer list (DESIGN.md).
 set_property(GLOBAL PROPERTY GLOBAL_DEPENDS_NO_CYCLES ON)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
-  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
-  set(CMAKE_C_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+  # Paths below the source tree hashed relative to it, and the build folder left out of the
+  # hash of -g builds (the sanitizer ones): a fresh clone in another folder (CI) reuses what
+  # this one compiled.
+  set(MAVIS_CCACHE ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${PROJECT_SOURCE_DIR} CCACHE_NOHASHDIR=true
+      ${CCACHE_PROGRAM})
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${MAVIS_CCACHE})
+  set(CMAKE_C_COMPILER_LAUNCHER ${MAVIS_CCACHE})
 endif()
 
 if(MAVIS_NATIVE)
@@ -34,6 +41,10 @@ add_compile_options(-Wall -Wextra)
 if(ASAN)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+endif()
+if(TSAN)
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
 endif()
 
 find_package(Threads REQUIRED)
@@ -50,11 +61,15 @@ find_package(GTest REQUIRED)
 include(cmake/mavis.cmake)
 enable_testing()
 
+# A fuzz build compiles just the parsers, instrumented, into tests/fuzz (no PCL, Ceres, EGL).
+if(MAVIS_FUZZ)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
+
 # Layer order (DESIGN.md): each module links only modules listed before it.
 foreach(module core datasets capture quality recon splatting flight pipeline apps)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
-    add_subdirectory(${module})
-  endif()
+  add_subdirectory(${module})
 endforeach()
 add_subdirectory(tests)
 if(MAVIS_BENCHMARKS)

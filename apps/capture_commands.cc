@@ -56,7 +56,7 @@ void Setup(CLI::App& app) {
     auto* cmd = app.add_subcommand("survey", "Mapping flight over a site: LiDAR prior map DIR/map.ply");
     auto o = std::make_shared<SurveyCommandOptions>();
     cmd->add_option("--site", o->site, "Site folder (mavis site generate)")->required();
-    cmd->add_option("--out", o->out, "Output folder: map.ply, trajectory*.tum, survey.json")->required();
+    cmd->add_option("--out", o->out, "Output folder: map.ply, trajectory*.tum, survey.json")->required()->check(OutputDir());
     cmd->add_option("--speed", o->survey.speed, "Cruise speed, m/s")->capture_default_str();
     cmd->add_option("--height", o->survey.path.height, "Flight height, m (0: mid-height)")->capture_default_str();
     cmd->add_option("--leg-spacing", o->survey.path.leg_spacing, "Lawn-mower leg spacing, m")->capture_default_str();
@@ -64,7 +64,7 @@ void Setup(CLI::App& app) {
     cmd->add_option("--voxel", o->survey.voxel, "Map voxel size, m")->capture_default_str();
     cmd->add_option("--lidar-roll", o->survey.lidar_roll_deg, "LiDAR mount roll, degrees")->capture_default_str();
     cmd->add_option("--drift", o->survey.drift_position, "Odometry position drift, m/sqrt(s)")->capture_default_str();
-    cmd->add_option("--seed", o->survey.seed, "Random seed")->capture_default_str();
+    cmd->add_option("--seed", o->survey.seed, "Random seed")->capture_default_str()->check(AtLeast(0));
     cmd->callback([o] {
       o->Check();
       const Site site = ReadSite(o->site);
@@ -79,7 +79,7 @@ void Setup(CLI::App& app) {
     cmd->add_option("--site", o->site, "Site folder")->required();
     cmd->add_option("--path", o->path, "TUM trajectory of the camera (world_from_cam)");
     cmd->add_option("--orbit", o->orbit, "Instance id to circle (site.json)");
-    cmd->add_option("--out", o->out, "Capture log folder")->required();
+    cmd->add_option("--out", o->out, "Capture log folder")->required()->check(OutputDir());
     cmd->add_option("--pose-noise", o->pose_noise, "Error of poses.tum: RMS METRES,DEGREES");
     cmd->add_option("--width", o->capture.width, "Image width")->capture_default_str();
     cmd->add_option("--height", o->capture.height, "Image height")->capture_default_str();
@@ -95,7 +95,7 @@ void Setup(CLI::App& app) {
     cmd->add_option("--min-arc", o->orbit_options.min_arc_deg,
                     "Orbit: narrowest free arc to sweep when the circle is blocked, degrees")
         ->capture_default_str();
-    cmd->add_option("--seed", o->capture.seed, "Random seed")->capture_default_str();
+    cmd->add_option("--seed", o->capture.seed, "Random seed")->capture_default_str()->check(AtLeast(0));
     cmd->add_flag("!--no-lidar", o->capture.lidar, "Do not write LiDAR frames");
     cmd->add_flag("!--no-imu", o->capture.imu, "Do not write imu.csv");
     cmd->add_flag("--ground-truth", o->capture.ground_truth, "Also write depth, instance and label images (gt/)");

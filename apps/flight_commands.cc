@@ -50,7 +50,7 @@ void Setup(CLI::App& app) {
   auto* cmd = app.add_subcommand("plan", "Scan paths for the column and wall instances (paths/<id>.tum, plan.json)");
   cmd->add_option("--site", opts->site, "Site folder (site.json; mesh.ply when no prior map)")->required();
   cmd->add_option("--instances", opts->instances, "instances.json from segment (default: the site's site.json)");
-  cmd->add_option("--out", opts->out, "Output folder")->required();
+  cmd->add_option("--out", opts->out, "Output folder")->required()->check(OutputDir());
   cmd->add_option("--map", opts->map, "Prior map PLY (default SITE/../survey/map.ply if present, else mesh samples)");
   cmd->add_option("--camera", opts->camera, "Pinhole camera W,H,FX,FY,CX,CY (default 1280,960,900,900,640,480)");
   cmd->add_option("--gsd", opts->plan.scan.gsd_mm_per_px, "Target ground sample distance, mm/px")->capture_default_str();
@@ -81,7 +81,7 @@ void SetupFly(CLI::App& app) {
   auto* cmd = app.add_subcommand("fly", "Closed-loop mission over a plan: exploration and scans -> capture log");
   cmd->add_option("--site", o->site, "Site folder")->required();
   cmd->add_option("--plan", o->plan, "Plan folder (plan.json, paths/)")->required();
-  cmd->add_option("--out", o->out, "Output capture log folder")->required();
+  cmd->add_option("--out", o->out, "Output capture log folder")->required()->check(OutputDir());
   cmd->add_option("--instances", o->instances, "Fly only these instance ids, comma-separated");
   cmd->add_option("--classes", o->classes, "Fly only these classes (column,wall)");
   cmd->add_option("--max", o->fly.max_instances, "At most this many instances (plan order)")->capture_default_str();
@@ -94,7 +94,9 @@ void SetupFly(CLI::App& app) {
   cmd->add_option("--subframes", o->fly.capture.subframes, "Renders per exposure (motion blur)")->capture_default_str();
   cmd->add_option("--exposure", o->fly.capture.exposure, "Exposure, seconds")->capture_default_str();
   cmd->add_option("--pose-noise", o->pose_noise, "Error of poses.tum: RMS METRES,DEGREES")->capture_default_str();
-  cmd->add_option("--seed", o->fly.capture.seed, "Seed of images, sensors and gusts")->capture_default_str();
+  cmd->add_option("--seed", o->fly.capture.seed, "Seed of images, sensors and gusts")
+      ->capture_default_str()
+      ->check(AtLeast(0));
   cmd->add_option("--transit-speed", o->fly.transit_speed, "m/s between instances")->capture_default_str();
   cmd->add_option("--scan-speed", o->fly.scan_speed, "m/s along scan paths")->capture_default_str();
   cmd->add_option("--inflation", o->fly.inflation, "World model inflation, metres")->capture_default_str();

@@ -22,7 +22,7 @@ void Setup(CLI::App& app) {
   auto in = std::make_shared<ImportCommand>();
   imp->add_option("--from", in->options.from, "Source format")->required()->check(CLI::IsMember({"colmap", "nerfstudio", "images"}));
   imp->add_option("--in", in->in, "Dataset folder")->required();
-  imp->add_option("--out", in->out, "Capture log folder to create")->required();
+  imp->add_option("--out", in->out, "Capture log folder to create")->required()->check(OutputDir());
   imp->add_option("--images", in->images, "colmap: image folder (default IN/images, else IN)");
   imp->add_option("--poses", in->poses, "images: TUM file of world_from_cam poses, one per image in name order (default IN/poses.tum)");
   imp->add_option("--camera", in->options.camera, "images: intrinsics \"MODEL W H P1,P2,...\" (default IN/camera.json)");
@@ -40,7 +40,7 @@ void Setup(CLI::App& app) {
   auto ex = std::make_shared<ExportCommand>();
   exp->add_option("--to", ex->options.to, "Target format")->required()->check(CLI::IsMember({"colmap", "nerfstudio"}));
   exp->add_option("--log", ex->log, "Capture log folder")->required();
-  exp->add_option("--out", ex->out, "Folder to create")->required();
+  exp->add_option("--out", ex->out, "Folder to create")->required()->check(OutputDir());
   exp->add_flag("--link", ex->options.link_images, "Hard-link images instead of copying them");
   exp->add_flag("--force", ex->options.force, "Replace OUT if it exists");
   exp->callback([ex] {

@@ -34,7 +34,7 @@ void Setup(CLI::App& app) {
       ->required();
   cmd->add_option("--map", o->map, "Prior map: map.ply of `mavis survey` (or .pcd), or a site folder (mesh sampled)")
       ->required();
-  cmd->add_option("--out", o->out, "Output folder: poses_eskf.tum, body_eskf.tum, metrics.json")->required();
+  cmd->add_option("--out", o->out, "Output folder: poses_eskf.tum, body_eskf.tum, metrics.json")->required()->check(OutputDir());
   cmd->add_option("--init-error", o->init_error, "Displace the initial pose: METRES,DEGREES (seeded directions)");
   cmd->add_option("--map-voxel", l.map.voxel, "Map voxel edge for the plane fits, m")->capture_default_str();
   cmd->add_option("--max-residual", l.map.max_residual, "Outlier gate on point-to-plane residuals while uncertain, m")
@@ -48,7 +48,9 @@ void Setup(CLI::App& app) {
   cmd->add_option("--epsilon", l.eskf.epsilon, "Iterated update convergence, ‖(δθ deg, δp cm)‖")->capture_default_str();
   cmd->add_option("--settle", l.settle_seconds, "Seconds left out of the *_settled metrics")->capture_default_str();
   cmd->add_flag("!--no-deskew", l.deskew, "Do not de-skew scans with the IMU motion");
-  cmd->add_option("--seed", l.seed, "Random seed (initial-error directions)")->capture_default_str();
+  cmd->add_option("--seed", l.seed, "Random seed (initial-error directions)")
+      ->capture_default_str()
+      ->check(AtLeast(0));
   cmd->callback([o] {
     o->Check();
     RequireExisting(o->log, "--log");

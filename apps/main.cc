@@ -5,10 +5,15 @@
 #include <cstdlib>
 #include <exception>
 #include <map>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
+#include <string_view>
+
+#include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <opencv2/core/utils/logger.hpp>
 #include <spdlog/spdlog.h>
 
 #include "apps/command.h"
@@ -68,7 +73,165 @@ std::pair<double, double> ParseMetresDegrees(const std::string& text, const std:
   return {v[0], v[1]};
 }
 
+namespace {
+// The number a check is given, or nullopt when `text` is not one (CLI11 says why later).
+std::optional<double> AsNumber(const std::string& text) {
+  try {
+    std::size_t used = 0;
+    const double v = std::stod(text, &used);
+    if (used == text.size()) return v;
+  } catch (const std::exception&) {
+  }
+  return std::nullopt;
+}
+}  // namespace
+
+CLI::Validator AtLeast(double min) {
+  return CLI::Validator(
+      [min](std::string& input) -> std::string {
+        const std::optional<double> v = AsNumber(input);
+        if (!v) return fmt::format("'{}' is not a number", input);
+        if (!(*v >= min)) return fmt::format("{} is not >= {}", input, min);
+        return {};
+      },
+      fmt::format(">= {}", min));
+}
+
+CLI::Validator InRange(double min, double max) {
+  return CLI::Validator(
+      [min, max](std::string& input) -> std::string {
+        const std::optional<double> v = AsNumber(input);
+        if (!v) return fmt::format("'{}' is not a number", input);
+        if (!(*v >= min && *v <= max)) return fmt::format("{} is not in {}..{}", input, min, max);
+        return {};
+      },
+      fmt::format("{}..{}", min, max));
+}
+
+std::string OutputPathProblem(const std::filesystem::path& path, bool folder) {
+  namespace fs = std::filesystem;
+  if (path.empty()) return "empty path";
+  std::error_code ec;
+  fs::path p = fs::absolute(path, ec).lexically_normal();
+  if (ec) return fmt::format("'{}': {}", path.string(), ec.message());
+  if (!p.has_filename()) p = p.parent_path();  // "dir/" names dir
+  const fs::file_status status = fs::status(p, ec);
+  if (fs::exists(status)) {
+    if (folder && !fs::is_directory(status)) return fmt::format("'{}' exists and is not a folder", path.string());
+    if (!folder && fs::is_directory(status)) return fmt::format("'{}' is a folder, expected a file name", path.string());
+    return {};
+  }
+  // Not there yet: the nearest existing ancestor must be a folder we may write into.
+  fs::path ancestor = p;
+  do {
+    ancestor = ancestor.parent_path();
+  } while (!fs::exists(fs::status(ancestor, ec)) && ancestor != ancestor.root_path() && !ancestor.empty());
+  if (!fs::is_directory(fs::status(ancestor, ec)))
+    return fmt::format("'{}' cannot be created: '{}' is not a folder", path.string(), ancestor.string());
+  if (::access(ancestor.c_str(), W_OK | X_OK) != 0)
+    return fmt::format("'{}' cannot be created: no write permission in '{}'", path.string(), ancestor.string());
+  return {};
+}
+
+CLI::Validator OutputDir() {
+  return CLI::Validator([](std::string& input) { return OutputPathProblem(input, true); }, "DIR");
+}
+
+CLI::Validator OutputFile() {
+  return CLI::Validator([](std::string& input) { return OutputPathProblem(input, false); }, "FILE");
+}
+
+void RequireOutputPath(const std::filesystem::path& path, bool folder, const std::string& flag) {
+  const std::string problem = OutputPathProblem(path, folder);
+  MAVIS_CHECK_INPUT(problem.empty(), "{}: {}", flag, problem);
+}
+
+RemoveIfCreatedGuard::RemoveIfCreatedGuard(const std::filesystem::path& path) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::path p = fs::absolute(path, ec).lexically_normal();
+  if (ec || p.empty()) return;
+  if (!p.has_filename()) p = p.parent_path();
+  // The highest ancestor that does not exist yet is what create_directories(path) makes first.
+  while (!fs::exists(fs::symlink_status(p, ec))) {
+    created_ = p;
+    if (p == p.parent_path()) break;
+    p = p.parent_path();
+  }
+}
+
+RemoveIfCreatedGuard::~RemoveIfCreatedGuard() {
+  if (created_.empty()) return;
+  std::error_code ec;
+  std::filesystem::remove_all(created_, ec);
+}
+
+std::string OneLine(std::string_view message) {
+  // A message ending in a newline of its own is not a second line.
+  while (!message.empty() && (message.back() == '\n' || message.back() == '\r')) message.remove_suffix(1);
+  std::string out;
+  out.reserve(message.size());
+  for (const char c : message) {
+    const auto u = static_cast<unsigned char>(c);
+    if (c == '\n') out += "\\n";
+    else if (c == '\r') out += "\\r";
+    else if (c == '\t') out += "\\t";
+    else if (u < 0x20 || u == 0x7f) out += fmt::format("\\x{:02x}", u);
+    else out += c;
+  }
+  return out;
+}
+
 }  // namespace mavis
+
+namespace {
+// The subcommands the parse got to, outermost first (the root app first).
+std::vector<const CLI::App*> ParsedChain(const CLI::App& app) {
+  std::vector<const CLI::App*> chain = {&app};
+  for (std::vector<CLI::App*> subs = app.get_subcommands(); !subs.empty(); subs = chain.back()->get_subcommands())
+    chain.push_back(subs.front());
+  return chain;
+}
+
+std::string CommandName(const std::vector<const CLI::App*>& chain, std::size_t depth) {
+  std::string name = "mavis";
+  for (std::size_t i = 1; i <= depth; ++i) name += " " + chain[i]->get_name();
+  return name;
+}
+
+// A CLI11 error as one line that says where to look: "--threads: -1 is not >= 0 (see mavis
+// --help)", pointing at the command that owns the option the message starts with, else the
+// deepest one parsed. "A subcommand is required" with a word left over says it is unknown.
+std::string ParseErrorMessage(const CLI::App& app, const CLI::ParseError& e) {
+  const std::vector<const CLI::App*> chain = ParsedChain(app);
+  std::size_t depth = chain.size() - 1;
+  std::string message = e.what();
+  const std::vector<std::string> left = chain.back()->remaining();
+  if (chain.back()->get_require_subcommand_min() > 0 && chain.back()->get_subcommands().empty() && !left.empty() &&
+      !left.front().empty() && left.front()[0] != '-') {
+    message = fmt::format("unknown command '{}'", CommandName(chain, depth) + " " + left.front());
+  }
+  // The first option named in the message: "--threads: ..." or "Could not convert: --threads = 1e12".
+  std::string flag;
+  if (const std::size_t at = message.rfind("--", 0) == 0 ? 0 : message.find(" --"); at != std::string::npos) {
+    const std::size_t begin = message[at] == ' ' ? at + 1 : at;
+    flag = message.substr(begin, message.find_first_of(":= ,", begin) - begin);
+  }
+  if (flag.size() > 2) {
+    for (std::size_t d = chain.size(); d-- > 0;) {
+      if (chain[d]->get_option_no_throw(flag) != nullptr) {
+        depth = d;
+        break;
+      }
+    }
+  }
+  return fmt::format("{} (see {} --help)", message, CommandName(chain, depth));
+}
+
+void PrintError(const char* kind, std::string_view message) {
+  std::fprintf(stderr, "mavis: %s: %s\n", kind, mavis::OneLine(message).c_str());
+}
+}  // namespace
 
 int main(int argc, char** argv) {
   // Anything that escapes as std::terminate still ends with one line and exit code 1.
@@ -86,10 +249,14 @@ int main(int argc, char** argv) {
   std::string log_file;
   app.add_flag("-v,--verbose", verbosity, "More log output (repeat for trace)");
   app.add_flag("--quiet", quiet, "Only warnings and errors, no progress bars");
-  app.add_option("--threads", threads, "Worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
-  app.add_option("--log", log_file, "Also write a debug-level log to this file");
+  app.add_option("--threads", threads, "Worker threads (0 = all cores)")->check(mavis::AtLeast(0));
+  app.add_option("--log", log_file, "Also write a debug-level log to this file")->check(mavis::OutputFile());
   app.parse_complete_callback([&] {
     mavis::InitLogging({quiet ? -1 : verbosity, log_file});
+    // OpenCV's own log lines ("[ WARN:0@...] imread_...") only with -v: errors reach the user
+    // as mavis's one line.
+    cv::utils::logging::setLogLevel(verbosity >= 1 && !quiet ? cv::utils::logging::LOG_LEVEL_WARNING
+                                                             : cv::utils::logging::LOG_LEVEL_SILENT);
     mavis::SetNumThreads(threads);
   });
   mavis::SetupAllCommands(app);
@@ -99,13 +266,14 @@ int main(int argc, char** argv) {
   } catch (const CLI::Success& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    app.exit(e);  // prints the usage error
+    // One line instead of CLI11's message plus "Run with --help for more information.".
+    PrintError("error", ParseErrorMessage(app, e));
     return 2;
   } catch (const mavis::InputError& e) {
-    std::fprintf(stderr, "mavis: error: %s\n", e.what());
+    PrintError("error", e.what());
     return 2;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "mavis: internal error: %s\n", e.what());
+    PrintError("internal error", e.what());
     return 1;
   }
   return 0;

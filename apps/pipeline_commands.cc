@@ -31,29 +31,38 @@ struct RunArgs {
   std::string executor = "local";
   std::vector<std::string> force;
   int parallel_stages = 0;
+  bool ignore_code_changes = false;
   SlurmOptions slurm;
 };
 
 void AddRunOptions(CLI::App* cmd, RunArgs& args, const std::string& default_work) {
   args.work = default_work;
-  cmd->add_option("--work", args.work, "Work folder: cached stage outputs, run.json, report")->capture_default_str();
+  cmd->add_option("--work", args.work, "Work folder: cached stage outputs, run.json, report")
+      ->capture_default_str()
+      ->check(OutputDir());
   cmd->add_option("--executor", args.executor, "Where stages run: local or slurm")
       ->check(CLI::IsMember({"local", "slurm"}))
       ->capture_default_str();
   cmd->add_option("--force", args.force, "Redo a stage (id like splat/3, or a type like splat) although cached");
+  cmd->add_flag("--ignore-code-changes", args.ignore_code_changes,
+                "Reuse results of the same inputs made by an older build instead of redoing the stages whose code changed");
   cmd->add_option("--parallel-stages", args.parallel_stages, "Stages at once on the local executor (0 = cores)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(AtLeast(0));
   cmd->add_option("--slurm-partition", args.slurm.partition, "Slurm partition (default: the cluster's)");
   cmd->add_option("--slurm-cpus", args.slurm.cpus_per_task, "CPUs per Slurm stage job")->capture_default_str();
   cmd->add_option("--slurm-time", args.slurm.time_limit, "Time limit per Slurm stage job")->capture_default_str();
 }
 
 void RunConfig(const nlohmann::json& config, const fs::path& config_dir, const RunArgs& args) {
+  RequireOutputPath(args.work, true, "--work");  // also the default, which CLI11 does not check
   RunOptions options;
   options.work = fs::absolute(args.work);
   options.force = {args.force.begin(), args.force.end()};
   options.mavis_binary = SelfPath();
+  options.ignore_code_changes = args.ignore_code_changes;
   RegisterBuiltinStages();
+  // A config rejected here leaves nothing behind, not even the work folder and its lock.
+  CheckBatchOptions(NormalizeBatchConfig(config, config_dir));
   WorkLock lock(options.work);
   if (RemoveStaleStaging(options.work) > 0) spdlog::info("resuming after an interrupted run");
   std::unique_ptr<Executor> executor = args.executor == "slurm" ? MakeSlurmExecutor(options.work, args.slurm)
@@ -104,19 +113,27 @@ void Setup(CLI::App& app) {
     });
   }
   {
-    auto* cmd = app.add_subcommand("status", "Show each stage of a work folder: cached, stale or missing, with key metrics");
+    auto* cmd = app.add_subcommand("status", "Show each stage of a work folder: cached, stale, damaged or missing, with key metrics");
     auto work = std::make_shared<std::string>();
+    auto verify = std::make_shared<bool>(false);
     cmd->add_option("--work", *work, "Work folder of a run")->required();
-    cmd->callback([work] {
+    cmd->add_flag("--verify", *verify, "Check every cached output against its recorded SHA-256 (default: its size)");
+    cmd->callback([work, verify] {
       RequireExisting(*work, "--work");
       RegisterBuiltinStages();
-      const auto rows = WorkStatus(*work);
-      std::printf("%-24s %-12s %-8s %8s  %s\n", "stage", "key", "state", "seconds", "metrics");
+      const auto rows = WorkStatus(*work, *verify ? Verify::kContent : Verify::kSize);
+      std::printf("%-24s %-12s %-32s %8s  %s\n", "stage", "key", "state", "seconds", "metrics");
       for (const auto& row : rows) {
-        const char* state = row.state == StageState::kCached ? "cached" : row.state == StageState::kStale ? "stale" : "missing";
+        std::string state = row.state == StageState::kCached  ? "cached"
+                            : row.state == StageState::kStale ? "stale"
+                            : row.state == StageState::kDamaged ? "damaged"
+                                                                : "missing";
+        if (row.state == StageState::kStale) state += " (" + row.reason + ")";
         const double seconds = row.manifest.is_null() ? 0.0 : row.manifest["timings"].value("seconds", 0.0);
-        std::printf("%-24s %-12s %-8s %8.1f  %s\n", row.id.c_str(), row.key.substr(0, 12).c_str(), state, seconds,
-                    MetricsSummary(row.manifest).c_str());
+        const std::string detail = row.state == StageState::kDamaged ? row.reason + "; a run redoes it"
+                                                                     : MetricsSummary(row.manifest);
+        std::printf("%-24s %-12s %-32s %8.1f  %s\n", row.id.c_str(), row.key.substr(0, 12).c_str(), state.c_str(),
+                    seconds, detail.c_str());
       }
     });
   }
@@ -125,13 +142,15 @@ void Setup(CLI::App& app) {
     auto work = std::make_shared<std::string>();
     auto stage = std::make_shared<std::string>();
     auto force = std::make_shared<bool>(false);
+    auto ignore_code_changes = std::make_shared<bool>(false);
     cmd->add_option("--work", *work, "Work folder of the run")->required();
     cmd->add_option("--stage", *stage, "Stage id as recorded in run.json")->required();
     cmd->add_flag("--force", *force, "Redo it although cached");
-    cmd->callback([work, stage, force] {
+    cmd->add_flag("--ignore-code-changes", *ignore_code_changes, "Inputs made by older builds count as cached");
+    cmd->callback([work, stage, force, ignore_code_changes] {
       RequireExisting(*work, "--work");
       RegisterBuiltinStages();
-      RunRecordedStage(*work, *stage, *force);
+      RunRecordedStage(*work, *stage, *force, *ignore_code_changes);
     });
   }
 }

@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "core/image.h"
 #include "core/parallel.h"
+#include "quality/image_file.h"
 #include "quality/niqe.h"
 #include "quality/synthetic.h"
 #include "quality/triage.h"
@@ -22,6 +23,7 @@ namespace {
 struct NiqeCommandOptions {
   std::string model;
   std::vector<std::string> paths;
+  bool strict = false;
 };
 
 struct NiqeFitCommandOptions {
@@ -39,8 +41,11 @@ struct NiqeSynthOptions {
 
 std::vector<std::filesystem::path> ToPaths(const std::vector<std::string>& v) { return {v.begin(), v.end()}; }
 
-// Scores every image; a file that cannot be scored gets one line on stderr and no row, the
-// others are still printed (in input order). Exit code 2 when any failed.
+// Scores every image, in input order. An image that cannot be scored (unreadable, corrupt,
+// smaller than a block) gets one warning line on stderr and no row; the CSV of the others is
+// still printed and the exit code is 0, so `mavis niqe dir/ > scores.csv` survives one bad
+// frame. With --strict, or when no image at all could be scored, it is an error instead: one
+// line, exit code 2, no CSV.
 void RunNiqe(const NiqeCommandOptions& o) {
   const NiqeModel model = o.model.empty() ? DefaultNiqeModel() : LoadNiqeModel(o.model);
   const std::vector<std::filesystem::path> files = CollectImages(ToPaths(o.paths));
@@ -49,25 +54,32 @@ void RunNiqe(const NiqeCommandOptions& o) {
   ParallelFor(files.size(), [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) {
       try {
-        score[i] = NiqeScore(ReadImage(files[i]), model, files[i].string());
+        score[i] = NiqeScore(ReadImageChecked(files[i]), model, files[i].string());
       } catch (const InputError& e) {
         error[i] = e.what();
       }
     }
   });
+  std::size_t failed = 0, first_failed = files.size();
+  for (std::size_t i = 0; i < files.size(); ++i) {
+    if (error[i].empty()) continue;
+    if (failed++ == 0) first_failed = i;
+  }
+  if (failed > 0 && (o.strict || failed == files.size())) {
+    if (files.size() == 1) throw InputError(error[first_failed]);
+    if (o.strict) ThrowInput("niqe --strict: {} ({} of {} images could not be scored)", error[first_failed], failed, files.size());
+    ThrowInput("niqe: none of the {} images could be scored; the first: {}", files.size(), error[first_failed]);
+  }
   std::string out = "path,niqe\n";
-  int failed = 0;
   for (std::size_t i = 0; i < files.size(); ++i) {
     if (error[i].empty()) {
       out += fmt::format("{},{:.6f}\n", files[i].string(), score[i]);
     } else {
-      std::fprintf(stderr, "mavis: error: %s\n", error[i].c_str());
-      ++failed;
+      std::fprintf(stderr, "mavis: warning: %s; no row\n", OneLine(error[i]).c_str());
     }
   }
   std::fputs(out.c_str(), stdout);
   std::fflush(stdout);
-  MAVIS_CHECK_INPUT(failed == 0, "niqe: {} of {} images could not be scored (see above)", failed, files.size());
 }
 
 void Setup(CLI::App& app) {
@@ -76,6 +88,7 @@ void Setup(CLI::App& app) {
   niqe->add_option("--model", no->model, "NIQE model (OpenCV YAML with mu 1x36, cov 36x36); default: built-in")
       ->check(CLI::ExistingFile);
   niqe->add_option("paths", no->paths, "Images or folders (walked recursively, sorted)");
+  niqe->add_flag("--strict", no->strict, "Any image that cannot be scored is an error (exit code 2, no CSV)");
   niqe->callback([niqe, no] {
     if (!niqe->get_subcommands().empty()) return;  // `niqe fit` / `niqe synth` ran instead
     MAVIS_CHECK_INPUT(!no->paths.empty(), "niqe: give at least one image or folder");
@@ -84,7 +97,7 @@ void Setup(CLI::App& app) {
 
   auto* fit = niqe->add_subcommand("fit", "Fit a pristine NIQE model from sharp images");
   auto fo = std::make_shared<NiqeFitCommandOptions>();
-  fit->add_option("--out", fo->out, "Model file to write (.yml)")->required();
+  fit->add_option("--out", fo->out, "Model file to write (.yml)")->required()->check(OutputFile());
   fit->add_option("--sharpness-fraction", fo->fit.sharpness_fraction,
                   "Keep blocks whose mean sigma exceeds this x the image's largest (default 0.75)");
   fit->add_option("paths", fo->paths, "Sharp images or folders")->required();
@@ -99,11 +112,11 @@ void Setup(CLI::App& app) {
 
   auto* synth = niqe->add_subcommand("synth", "Write deterministic sharp textured images (for fitting and tests)");
   auto so = std::make_shared<NiqeSynthOptions>();
-  synth->add_option("--out", so->out, "Folder to write NNNN.png into")->required();
-  synth->add_option("--count", so->count, "Number of images (default 40)")->check(CLI::PositiveNumber);
-  synth->add_option("--width", so->width, "Width in px (default 640)")->check(CLI::Range(96, 8192));
-  synth->add_option("--height", so->height, "Height in px (default 480)")->check(CLI::Range(96, 8192));
-  synth->add_option("--seed", so->seed, "Seed of image 0; image i uses seed + i (default 1)");
+  synth->add_option("--out", so->out, "Folder to write NNNN.png into")->required()->check(OutputDir());
+  synth->add_option("--count", so->count, "Number of images (default 40)")->check(AtLeast(1));
+  synth->add_option("--width", so->width, "Width in px (default 640)")->check(InRange(96, 8192));
+  synth->add_option("--height", so->height, "Height in px (default 480)")->check(InRange(96, 8192));
+  synth->add_option("--seed", so->seed, "Seed of image 0; image i uses seed + i (default 1)")->check(AtLeast(0));
   synth->callback([so] {
     std::filesystem::create_directories(so->out);
     ParallelFor(so->count, [&](std::size_t begin, std::size_t end) {
@@ -114,13 +127,19 @@ void Setup(CLI::App& app) {
     });
     spdlog::info("niqe synth: {} images in {}", so->count, so->out);
   });
+  // After fit and synth: CLI11 hands a footer on to subcommands made after it.
+  niqe->footer(
+      "An image that cannot be scored (unreadable, corrupt, smaller than a 96 px block) gets one line\n"
+      "`mavis: warning: PATH: REASON; no row` on stderr and no row; the other rows are still printed\n"
+      "and the exit code is 0. It is an error (one line on stderr, no CSV, exit code 2) with --strict,\n"
+      "or when no image could be scored at all.\n");
 
   auto* triage = app.add_subcommand("triage", "Score a capture log's frames and decide keep/drop");
   auto to = std::make_shared<TriageOptions>();
   auto log_dir = std::make_shared<std::string>();
   auto out_dir = std::make_shared<std::string>();
   triage->add_option("--log", *log_dir, "Capture log folder")->required();
-  triage->add_option("--out", *out_dir, "Output folder (default LOG/triage)");
+  triage->add_option("--out", *out_dir, "Output folder (default LOG/triage)")->check(OutputDir());
   triage->add_option("--policy", to->policy, "niqe | relative | combined (default combined)")
       ->check(CLI::IsMember({"niqe", "relative", "combined"}));
   triage->add_option("--model", to->model, "NIQE model file (default: built-in)")->check(CLI::ExistingFile);

@@ -19,7 +19,9 @@ void Setup(CLI::App& app) {
   auto args = std::make_shared<RefineArgs>();
   RefineOptions& o = args->options;
   cmd->add_option("--log", args->log, "Capture log folder")->required();
-  cmd->add_option("--out", args->out, "Output folder (poses.tum, sparse/, points.ply, metrics.json, views/)")->required();
+  cmd->add_option("--out", args->out, "Output folder (poses.tum, sparse/, points.ply, metrics.json, views/)")
+      ->required()
+      ->check(OutputDir());
   cmd->add_option("--keep", args->keep, "Triage keep-list (keep.txt: kept frame ids, one per line)");
   cmd->add_option("--instances", args->instances, "instances.json for per-instance view sets and points");
   cmd->add_option("--site", args->site, "Site folder: its mesh is the occluder for view sets");

@@ -19,7 +19,7 @@ void Setup(CLI::App& app) {
   auto out = std::make_shared<std::string>();
   gen->add_option("--preset", opts->preset, "paper | tunnel | small")->capture_default_str();
   gen->add_option("--seed", opts->seed, "Layout seed (jitter, openings, clutter)")->capture_default_str();
-  gen->add_option("--out", *out, "Output folder (replaced atomically)")->required();
+  gen->add_option("--out", *out, "Output folder (replaced atomically)")->required()->check(OutputDir());
   gen->add_flag("--texture-poor-walls", opts->texture_poor_walls, "Plain white walls (hard for reconstruction)");
   gen->add_option("--texture-size", opts->texture_size, "Texture tile side in pixels (power of two)")
       ->capture_default_str();
@@ -39,7 +39,7 @@ void Setup(CLI::App& app) {
   auto scale = std::make_shared<double>(10.0);
   auto cut = std::make_shared<double>(1.5);
   plan->add_option("--site", *dir, "Site folder")->required();
-  plan->add_option("--out", *png, "Output image (.png)")->required();
+  plan->add_option("--out", *png, "Output image (.png)")->required()->check(OutputFile());
   plan->add_option("--px-per-metre", *scale, "Scale")->capture_default_str();
   plan->add_option("--cut", *cut, "Section height above the floor, metres")->capture_default_str();
   plan->callback([dir, png, scale, cut] {

@@ -27,13 +27,18 @@ void AddDataOptions(CLI::App* cmd, SplatArgs* a) {
   cmd->add_option("--mask-instance", a->data.mask_instance,
                   "View set of a simulated log: masked PSNR inside this site instance (its gt/ images; -1: masks/ only)")
       ->capture_default_str();
-  cmd->add_option("--cache", a->cache, "Folder of decoded images reused across runs (default OUT/cache)");
+  cmd->add_option("--cache", a->cache, "Folder of decoded images reused across runs (default OUT/cache)")
+      ->check(OutputDir());
+}
+
+std::filesystem::path CacheDir(const SplatArgs& a, const std::filesystem::path& default_cache) {
+  return a.cache.empty() ? default_cache : std::filesystem::path(a.cache);
 }
 
 TrainingData Load(SplatArgs& a, const std::filesystem::path& default_cache) {
   a.data.data = a.data_path;
   a.data.points = a.points;
-  a.data.cache_dir = a.cache.empty() ? default_cache : std::filesystem::path(a.cache);
+  a.data.cache_dir = CacheDir(a, default_cache);
   return LoadTrainingData(a.data);
 }
 
@@ -53,7 +58,7 @@ void Setup(CLI::App& app) {
   auto ta = std::make_shared<SplatArgs>();
   SplatOptions& o = ta->options;
   AddDataOptions(train, ta.get());
-  train->add_option("--out", ta->out, "Output folder")->required();
+  train->add_option("--out", ta->out, "Output folder")->required()->check(OutputDir());
   train->add_option("--config", ta->config, "JSON file of SplatOptions (flags given here override it)");
   train->add_option("--points", ta->points, "Initial points PLY (x y z [red green blue]); default random or the dataset's");
   train->add_option("--iterations", o.iterations, "Optimisation steps")->capture_default_str();
@@ -61,7 +66,7 @@ void Setup(CLI::App& app) {
   train->add_option("--sh-degree", o.sh_degree, "Highest spherical-harmonics degree")->capture_default_str();
   train->add_option("--random-init", o.random_init, "Gaussians of a random initialisation")->capture_default_str();
   train->add_option("--test-every", o.test_every, "Hold out every N-th view (0: none)")->capture_default_str();
-  train->add_option("--seed", o.seed, "Random seed")->capture_default_str();
+  train->add_option("--seed", o.seed, "Random seed")->capture_default_str()->check(AtLeast(0));
   train->add_option("--checkpoint-every", o.checkpoint_every, "Iterations between checkpoints")->capture_default_str();
   train->add_option("--densify-until", o.densify_until, "Last densification iteration")->capture_default_str();
   train->add_option("--background", o.background, "Background colour r g b in [0, 1]")->expected(3);
@@ -69,6 +74,8 @@ void Setup(CLI::App& app) {
   train->add_flag("!--no-renders", o.write_renders, "Do not write renders of the test views");
   train->callback([ta, train] {
     const std::filesystem::path out = ta->out;
+    // A rejected or failed run leaves no OUT (or OUT/cache, --cache) that it made itself.
+    RemoveIfCreatedGuard out_guard(out), cache_guard(CacheDir(*ta, out / "cache"));
     if (!ta->config.empty()) {
       RequireExisting(ta->config, "--config");
       SplatOptions from_file;
@@ -93,6 +100,7 @@ void Setup(CLI::App& app) {
     ta->options.Check();
     const TrainingData data = Load(*ta, out / "cache");
     const nlohmann::json m = TrainSplat(ta->options, data, out);
+    cache_guard.Keep(), out_guard.Keep();
     std::cout << fmt::format("trained {} Gaussians in {} iterations ({:.0f} s); held-out PSNR {} SSIM {} on {} views; wrote {}\n",
                              m["gaussians"].get<std::size_t>(), m["iterations"].get<int>(), m["seconds"].get<double>(),
                              m["psnr"].is_null() ? "n/a" : fmt::format("{:.2f}", m["psnr"].get<double>()),
@@ -104,7 +112,7 @@ void Setup(CLI::App& app) {
   auto ra = std::make_shared<SplatArgs>();
   AddDataOptions(render, ra.get());
   render->add_option("--model", ra->model, "Model PLY (Inria 3DGS layout)")->required();
-  render->add_option("--out", ra->out, "Output folder")->required();
+  render->add_option("--out", ra->out, "Output folder")->required()->check(OutputDir());
   render->add_option("--sh-degree", ra->options.sh_degree, "SH degree to evaluate")->capture_default_str();
   render->add_option("--background", ra->options.background, "Background colour r g b in [0, 1]")->expected(3);
   render->callback([ra] {
@@ -112,6 +120,7 @@ void Setup(CLI::App& app) {
     ra->options.Check();
     const Gaussians model = ReadGaussiansPly(ra->model);
     const std::filesystem::path out = ra->out;
+    RemoveIfCreatedGuard out_guard(out), cache_guard(CacheDir(*ra, out / "cache"));
     const TrainingData data = Load(*ra, out / "cache");
     StagingDir staging(out / "renders");
     RasterState<float> state;
@@ -130,6 +139,7 @@ void Setup(CLI::App& app) {
       WriteImage(staging.path() / (v.name + ".png"), bgr);
     }
     staging.Commit();
+    cache_guard.Keep(), out_guard.Keep();
     std::cout << "rendered " << data.views.size() << " views into " << (out / "renders").string() << "\n";
   });
 
@@ -137,7 +147,7 @@ void Setup(CLI::App& app) {
   auto ea = std::make_shared<SplatArgs>();
   AddDataOptions(eval, ea.get());
   eval->add_option("--model", ea->model, "Model PLY (Inria 3DGS layout)")->required();
-  eval->add_option("--out", ea->out, "Also write the metrics to this JSON file");
+  eval->add_option("--out", ea->out, "Also write the metrics to this JSON file")->check(OutputFile());
   eval->add_option("--test-every", ea->options.test_every, "Held-out views: every N-th")->capture_default_str();
   eval->add_option("--sh-degree", ea->options.sh_degree, "SH degree to evaluate")->capture_default_str();
   eval->add_option("--background", ea->options.background, "Background colour r g b in [0, 1]")->expected(3);
@@ -149,7 +159,9 @@ void Setup(CLI::App& app) {
     RequireExisting(ea->model, "--model");
     ea->options.Check();
     const Gaussians model = ReadGaussiansPly(ea->model);
-    const TrainingData data = Load(*ea, std::filesystem::temp_directory_path() / "mavis_splat_cache");
+    const std::filesystem::path default_cache = std::filesystem::temp_directory_path() / "mavis_splat_cache";
+    RemoveIfCreatedGuard cache_guard(CacheDir(*ea, default_cache));
+    const TrainingData data = Load(*ea, default_cache);
     const auto views = HeldOut(data, ea->options.test_every, ea->all_views);
     MAVIS_CHECK_INPUT(!views.empty(), "splat eval: no views to evaluate in {}", ea->data_path);
     nlohmann::json m = EvaluateSplat(model, views, ea->options.sh_degree, ea->options.background, {});
@@ -160,6 +172,7 @@ void Setup(CLI::App& app) {
     m["gaussians"] = model.size();
     m["test_views"] = views.size();
     if (!ea->out.empty()) WriteFileAtomic(ea->out, m.dump(2) + "\n");
+    cache_guard.Keep();
     std::cout << m.dump(2) << "\n";
   });
 }

@@ -1,7 +1,6 @@
-# Google Benchmark kernels and end-to-end benchmark drivers, one folder per module.
-# Results go to benchmarks/results/*.json (see benchmarks/README.md).
-foreach(module core datasets capture quality recon splatting flight pipeline)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
-    add_subdirectory(${module})
-  endif()
+# Google Benchmark kernels and end-to-end benchmark drivers, one folder per module that has
+# compiled ones (benchmarks/pipeline holds scripts only). Results go to benchmarks/results/*.json
+# (see benchmarks/README.md).
+foreach(module capture quality recon splatting flight)
+  add_subdirectory(${module})
 endforeach()

@@ -18,7 +18,7 @@ endfunction()
 function(mavis_test name)
   cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;DEPS;LABELS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
-  target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE ${ARG_DEPS} mavis_test_main)
   target_compile_definitions(${name} PRIVATE
     MAVIS_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
     MAVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
@@ -26,9 +26,13 @@ function(mavis_test name)
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 300)
   endif()
+  if(ASAN OR TSAN)
+    math(EXPR ARG_TIMEOUT "${ARG_TIMEOUT} * 4")  # sanitised code runs a few times slower
+  endif()
   if(NOT ARG_LABELS)
     set(ARG_LABELS unit)
   endif()
   add_test(NAME ${name} COMMAND ${name})
-  set_tests_properties(${name} PROPERTIES LABELS "${ARG_LABELS}" TIMEOUT ${ARG_TIMEOUT})
+  # tests/main.cc exits 77 when a test was skipped (GTEST_SKIP): ctest then says so.
+  set_tests_properties(${name} PROPERTIES LABELS "${ARG_LABELS}" TIMEOUT ${ARG_TIMEOUT} SKIP_RETURN_CODE 77)
 endfunction()

@@ -52,6 +52,19 @@ fs::path ResolveInside(const fs::path& root, const std::string& relative, const 
   const fs::path normal = rel.lexically_normal();
   MAVIS_CHECK_INPUT(!normal.empty() && *normal.begin() != "..", "{}: path '{}' escapes the dataset folder {}", where,
                     relative, root.string());
+  // The text stays inside; the real paths must too, or a symbolic link (to a file or a folder
+  // on the way) would lead out. Both are made absolute first: weakly_canonical keeps a relative
+  // path relative when none of it exists, and an empty root (the parent of a bare
+  // "transforms.json") is the current folder.
+  const fs::path base = fs::absolute(root.empty() ? fs::path(".") : root);
+  std::error_code ec;
+  const fs::path real_root = fs::weakly_canonical(base, ec);
+  const fs::path real_path = ec ? fs::path() : fs::weakly_canonical(base / normal, ec);
+  MAVIS_CHECK_INPUT(!ec, "{}: cannot resolve path '{}' in {}: {}", where, relative, root.string(), ec.message());
+  const fs::path inside = real_path.lexically_relative(real_root);
+  MAVIS_CHECK_INPUT(!inside.empty() && *inside.begin() != "..",
+                    "{}: path '{}' escapes the dataset folder {} through a symbolic link (it resolves to {})", where,
+                    relative, root.string(), real_path.string());
   return root / normal;
 }
 

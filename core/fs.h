@@ -12,8 +12,10 @@ std::string ReadTextFile(const std::filesystem::path& path);
 // Writes to a temporary sibling and renames it over `path`, so readers never see half a file.
 void WriteFileAtomic(const std::filesystem::path& path, std::string_view content);
 
-// `relative` resolved inside `root`; throws InputError when it is absolute or escapes
-// `root` with "..", so a dataset cannot make us read or write outside its folder.
+// `root` / `relative` (lexically normalised); throws InputError when `relative` is absolute,
+// climbs out with "..", or its real path (symbolic links followed, weakly_canonical) is not
+// inside the real path of `root`: a dataset cannot make us read or write outside its folder.
+// Every path a dataset names goes through here.
 std::filesystem::path ResolveInside(const std::filesystem::path& root, const std::string& relative,
                                     const std::string& where);
 

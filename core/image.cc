@@ -12,7 +12,14 @@ namespace mavis {
 
 cv::Mat ReadImage(const std::filesystem::path& path, int flags) {
   MAVIS_CHECK_INPUT(std::filesystem::is_regular_file(path), "{}: no such image file", path.string());
-  cv::Mat image = cv::imread(path.string(), flags);
+  cv::Mat image;
+  try {
+    image = cv::imread(path.string(), flags);
+  } catch (const cv::Exception& e) {
+    // OpenCV asserts on what the header claims (e.g. more than CV_IO_MAX_IMAGE_PIXELS) and on
+    // decoder failures; either way the file is at fault, not us.
+    ThrowInput("{}: cannot decode image (too large or corrupt): OpenCV: {}", path.string(), e.err);
+  }
   MAVIS_CHECK_INPUT(!image.empty(), "{}: not a readable image (truncated or unsupported format)", path.string());
   return image;
 }

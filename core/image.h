@@ -7,7 +7,8 @@
 
 namespace mavis {
 
-// Reads as stored (8- or 16-bit, 1 or 3 channels, BGR); throws InputError when unreadable.
+// Reads as stored (8- or 16-bit, 1 or 3 channels, BGR); throws InputError naming the file when
+// it is unreadable, corrupt or claims a size OpenCV refuses to decode.
 cv::Mat ReadImage(const std::filesystem::path& path, int flags = -1 /* cv::IMREAD_UNCHANGED */);
 // Encodes by extension (.png, .jpg, .exr ...) and writes atomically.
 void WriteImage(const std::filesystem::path& path, const cv::Mat& image);

@@ -8,6 +8,8 @@
 #include <spdlog/sinks/basic_file_sink.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 
+#include "core/error.h"
+
 namespace mavis {
 namespace {
 bool g_progress = true;
@@ -25,7 +27,13 @@ void InitLogging(const LogOptions& options) {
   sinks.push_back(console);
   spdlog::level::level_enum logger_level = level;
   if (!options.log_file.empty()) {
-    auto file = std::make_shared<spdlog::sinks::basic_file_sink_mt>(options.log_file);
+    std::shared_ptr<spdlog::sinks::basic_file_sink_mt> file;
+    try {
+      file = std::make_shared<spdlog::sinks::basic_file_sink_mt>(options.log_file);
+    } catch (const spdlog::spdlog_ex& e) {
+      // A log file we cannot open is the user's path, not our failure.
+      ThrowInput("log file '{}' cannot be written: {}", options.log_file, e.what());
+    }
     file->set_level(spdlog::level::debug);
     file->set_pattern("[%Y-%m-%d %H:%M:%S.%e %l %t] %v");
     sinks.push_back(file);

@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <atomic>
+#include <exception>
 #include <memory>
 #include <thread>
+#include <vector>
 
 #include <tbb/blocked_range.h>
 #include <tbb/global_control.h>
@@ -33,8 +35,30 @@ void ParallelFor(std::size_t n, const std::function<void(std::size_t, std::size_
     fn(0, n);
     return;
   }
+#if defined(__SANITIZE_THREAD__)
+  // ThreadSanitizer does not see the synchronisation of Debian's (uninstrumented) TBB and
+  // reports its task recycling as races: under TSan the range is split over plain threads.
+  const std::size_t chunks = std::min<std::size_t>(NumThreads(), (n + grain - 1) / std::max<std::size_t>(1, grain));
+  const std::size_t step = (n + chunks - 1) / chunks;
+  std::vector<std::exception_ptr> errors(chunks);
+  std::vector<std::thread> threads;
+  for (std::size_t c = 0; c < chunks; ++c) {
+    threads.emplace_back([&, c] {
+      try {
+        fn(c * step, std::min(n, (c + 1) * step));
+      } catch (...) {
+        errors[c] = std::current_exception();
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  for (const auto& e : errors) {
+    if (e) std::rethrow_exception(e);
+  }
+#else
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, std::max<std::size_t>(1, grain)),
                     [&](const tbb::blocked_range<std::size_t>& r) { fn(r.begin(), r.end()); });
+#endif
 }
 
 }  // namespace mavis

@@ -46,6 +46,21 @@ void Encode(double value, PlyType type, unsigned char* p) {
   }
 }
 
+// Whether an integer type holds `value` exactly (float types hold any parsed value).
+bool Fits(double value, PlyType type) {
+  switch (type) {
+    case PlyType::kInt8: return IsWholeIn<std::int8_t>(value);
+    case PlyType::kUInt8: return IsWholeIn<std::uint8_t>(value);
+    case PlyType::kInt16: return IsWholeIn<std::int16_t>(value);
+    case PlyType::kUInt16: return IsWholeIn<std::uint16_t>(value);
+    case PlyType::kInt32: return IsWholeIn<std::int32_t>(value);
+    case PlyType::kUInt32: return IsWholeIn<std::uint32_t>(value);
+    case PlyType::kFloat32:
+    case PlyType::kFloat64: return true;
+  }
+  return false;
+}
+
 // Reads the body from an in-memory buffer; every read is bounds-checked.
 class BodyReader {
  public:
@@ -86,6 +101,11 @@ class BodyReader {
       while (stop < end && !std::isspace(static_cast<unsigned char>(*stop))) ++stop;
       ThrowInput("{}: element '{}' row {} property '{}': cannot parse '{}' as {}", file_, element.name, row, property,
                  std::string(begin, std::min<std::size_t>(stop - begin, 40)), PlyTypeName(type));
+    }
+    // Text "300" in a uchar column would wrap to 44 when stored.
+    if (!Fits(value, type)) {
+      ThrowInput("{}: element '{}' row {} property '{}': value {} does not fit its type {}", file_, element.name, row,
+                 property, value, PlyTypeName(type));
     }
     pos_ = static_cast<std::size_t>(r.ptr - buf_.data());
     return value;
@@ -155,6 +175,15 @@ const PlyProperty& PlyElement::Require(const std::string& property) const {
   const PlyProperty* p = Find(property);
   MAVIS_CHECK_INPUT(p != nullptr, "PLY element '{}' has no property '{}'", name, property);
   return *p;
+}
+
+void PlyElement::ThrowWholeValue(const PlyProperty& property, std::size_t row, double value, long long min,
+                                 long long max, const std::string& file) const {
+  // A float is shown as written (2.7, not 2.700000047683716).
+  const std::string shown =
+      property.type == PlyType::kFloat32 ? fmt::format("{}", static_cast<float>(value)) : fmt::format("{}", value);
+  ThrowInput("{}: element '{}' row {} property '{}' ({}): value {} must be a whole number in {}..{}", file, name, row,
+             property.name, PlyTypeName(property.type), shown, min, max);
 }
 
 void PlyElement::Put(PlyProperty property, std::size_t rows) {
@@ -268,8 +297,10 @@ PlyData ReadPly(const std::filesystem::path& path) {
     for (const auto& p : element.properties) {
       row_size += p.is_list ? PlyTypeSize(p.count_type) : PlyTypeSize(p.type);
     }
-    // Check the announced count against the bytes left before allocating anything for it.
-    const std::size_t min_row = ascii ? 2 * std::max<std::size_t>(1, element.properties.size()) : row_size;
+    // Check the announced count against the bytes left before allocating anything for it
+    // (a row of nothing counts as a byte, so rows without properties cannot loop forever).
+    const std::size_t min_row = ascii ? 2 * std::max<std::size_t>(1, element.properties.size())
+                                      : std::max<std::size_t>(1, row_size);
     if (min_row > 0 && element.count > reader.Remaining() / min_row + (ascii ? 1 : 0)) {
       reader.Truncated(element, std::min(element.count, reader.Remaining() / min_row));
     }

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <cstring>
 #include <filesystem>
+#include <limits>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -31,6 +32,16 @@ constexpr PlyType PlyTypeOf() {
 }
 
 double PlyDecode(const unsigned char* p, PlyType type);
+
+// Whether `value` is a whole number T can hold (false for NaN and infinities): the check before
+// a label or id stored as float or as a wider integer is narrowed to T.
+template <typename T>
+constexpr bool IsWholeIn(double value) {
+  static_assert(std::is_integral_v<T> && sizeof(T) <= 4, "the range limits must be exact doubles");
+  return value >= static_cast<double>(std::numeric_limits<T>::min()) &&
+         value <= static_cast<double>(std::numeric_limits<T>::max()) &&
+         static_cast<double>(static_cast<T>(value)) == value;
+}
 
 // One property, stored column-wise in its own type so reading and writing are exact.
 struct PlyProperty {
@@ -71,6 +82,12 @@ struct PlyElement {
     for (std::size_t i = 0; i < out.size(); ++i) out[i] = p.Value<T>(i);
     return out;
   }
+  // A scalar property of whole numbers (labels, ids) as the integer type T, whatever type the
+  // file stores it in. Throws InputError naming `file`, the element, the property, the row and
+  // the value when a value is not a whole number in T's range (so 300 or 2.7 is not read as a
+  // uint8 44 or 2).
+  template <typename T>
+  std::vector<T> GetWhole(const std::string& property, const std::string& file) const;
   // Adds or replaces a scalar property stored as T; sets `count` on the first property.
   template <typename T>
   void Set(const std::string& property, const std::vector<T>& values) {
@@ -104,7 +121,23 @@ struct PlyElement {
 
  private:
   void Put(PlyProperty property, std::size_t rows);
+  [[noreturn]] void ThrowWholeValue(const PlyProperty& property, std::size_t row, double value, long long min,
+                                    long long max, const std::string& file) const;
 };
+
+template <typename T>
+std::vector<T> PlyElement::GetWhole(const std::string& property, const std::string& file) const {
+  const PlyProperty& p = Require(property);
+  std::vector<T> out(p.NumValues());
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    const double v = p.Value<double>(i);
+    if (!IsWholeIn<T>(v)) {
+      ThrowWholeValue(p, i, v, std::numeric_limits<T>::min(), std::numeric_limits<T>::max(), file);
+    }
+    out[i] = static_cast<T>(v);
+  }
+  return out;
+}
 
 struct PlyData {
   enum class Format { kAscii, kBinaryLittleEndian, kBinaryBigEndian };

@@ -224,6 +224,18 @@ CaptureLog ReadCaptureLog(const fs::path& dir) {
   const fs::path frames_path = dir / "frames.csv";
   MAVIS_CHECK_INPUT(fs::is_regular_file(frames_path), "{}: missing frames.csv", dir.string());
   std::set<int> ids;
+  // Each pose serves one frame: two frames on one pose would silently share it.
+  std::map<const TimedPose*, std::pair<int, int>> frame_of_pose;  // pose -> (frame id, frames.csv line)
+  auto match = [&](const std::vector<TimedPose>& sorted, const fs::path& file, const CaptureFrame& f, int line) {
+    const TimedPose* pose = FindPose(sorted, f.timestamp);
+    MAVIS_CHECK_INPUT(pose, "{}:{}: frame {} at timestamp {} has no pose in {}", frames_path.string(), line, f.id,
+                      f.timestamp, file.string());
+    const auto [other, unique] = frame_of_pose.emplace(pose, std::make_pair(f.id, line));
+    MAVIS_CHECK_INPUT(unique, "{}:{}: frame {} at timestamp {} matches the pose at {} in {}, which frame {} (line {}) "
+                      "already uses", frames_path.string(), line, f.id, f.timestamp, pose->timestamp, file.string(),
+                      other->second.first, other->second.second);
+    return pose->pose;
+  };
   for (const CsvRow& row : ReadCsv(frames_path, kFramesHeader)) {
     CheckFieldCount(row, 6, frames_path, kFramesHeader);
     CaptureFrame f;
@@ -240,16 +252,8 @@ CaptureLog ReadCaptureLog(const fs::path& dir) {
                       row.line, f.exposure);
     if (!row.fields[4].empty()) f.blur_px = ParseField<double>(row.fields[4], frames_path, row.line, "blur_px");
     f.instance = ParseField<int>(row.fields[5], frames_path, row.line, "instance");
-    const TimedPose* pose = FindPose(poses, f.timestamp);
-    MAVIS_CHECK_INPUT(pose, "{}:{}: frame {} at timestamp {} has no pose in {}", frames_path.string(), row.line, f.id,
-                      f.timestamp, poses_path.string());
-    f.world_from_cam = pose->pose;
-    if (has_gt) {
-      const TimedPose* gt = FindPose(poses_gt, f.timestamp);
-      MAVIS_CHECK_INPUT(gt, "{}:{}: frame {} at timestamp {} has no pose in {}", frames_path.string(), row.line, f.id,
-                        f.timestamp, gt_path.string());
-      f.world_from_cam_gt = gt->pose;
-    }
+    f.world_from_cam = match(poses, poses_path, f, row.line);
+    if (has_gt) f.world_from_cam_gt = match(poses_gt, gt_path, f, row.line);
     log.frames.push_back(std::move(f));
   }
 
@@ -272,6 +276,7 @@ struct CaptureLogWriter::Impl {
   StagingDir staging;
   std::vector<CaptureFrame> frames;
   std::set<int> ids;
+  std::map<double, int> frame_at_time;  // poses.tum is matched to frames by time
   bool finished = false;
 };
 
@@ -285,6 +290,9 @@ void CaptureLogWriter::AddFrame(CaptureFrame frame, const cv::Mat& image) {
   MAVIS_CHECK_INPUT(impl_->ids.insert(frame.id).second, "capture log: frame id {} added twice", frame.id);
   MAVIS_CHECK_INPUT(std::isfinite(frame.timestamp), "capture log: frame {} timestamp {} is not finite", frame.id,
                     frame.timestamp);
+  const auto [other, unique] = impl_->frame_at_time.emplace(frame.timestamp, frame.id);
+  MAVIS_CHECK_INPUT(unique, "capture log: frame {} has timestamp {}, as frame {} has; each frame needs its own time",
+                    frame.id, frame.timestamp, other->second);
   MAVIS_CHECK_INPUT(frame.world_from_cam.IsFinite(), "capture log: frame {} pose is not finite", frame.id);
   MAVIS_CHECK_INPUT(!frame.world_from_cam_gt || frame.world_from_cam_gt->IsFinite(),
                     "capture log: frame {} ground-truth pose is not finite", frame.id);

@@ -57,7 +57,8 @@ struct CaptureLog {
 };
 
 // Reads and validates a log folder; throws InputError naming the file, line and field
-// (missing keys, NaN poses, image paths escaping the folder, frames without poses).
+// (missing keys, NaN poses, image paths escaping the folder, symbolic links included, frames
+// without poses, two frames matching one pose, a timestamp repeated in a TUM file).
 CaptureLog ReadCaptureLog(const std::filesystem::path& dir);
 
 // The camera object of capture.json: {"model", "width", "height", "params"}; reading throws
@@ -84,6 +85,7 @@ class CaptureLogWriter {
   const std::filesystem::path& staging_dir() const;
   // Writes `image` as frames/<id>.png (or frame.image when set) and records the frame. An empty
   // `image` means the file is already in staging_dir() at frame.image (e.g. copied by an import).
+  // Throws InputError on a repeated id or timestamp (poses are matched to frames by time).
   void AddFrame(CaptureFrame frame, const cv::Mat& image);
   void Finish(CaptureLog metadata);  // metadata.frames is ignored: the added frames are used
 

@@ -44,8 +44,10 @@ void CheckOutput(const fs::path& out, bool force) {
 void PlaceFile(const fs::path& from, const fs::path& to, bool link) {
   fs::create_directories(to.parent_path());
   if (link) {
+    // The real file: a hard link to a symbolic link would keep the link's target, which
+    // may be relative to the source folder or outside the new one.
     std::error_code ec;
-    fs::create_hard_link(from, to, ec);
+    fs::create_hard_link(fs::canonical(from), to, ec);
     if (!ec) return;  // other file systems: copy instead
   }
   fs::copy_file(from, to, fs::copy_options::overwrite_existing);
@@ -171,7 +173,7 @@ void ImportNerfstudio(const ImportOptions& o, const fs::path& out) {
     // Blender-style datasets leave out the extension.
     if (!fs::exists(p.source) && fs::path(rel).extension().empty() && fs::is_regular_file(p.source.string() + ".png")) {
       rel += ".png";
-      p.source += ".png";
+      p.source = ResolveInside(o.in, rel, where + ": file_path");
     }
     // images/ is where export puts them again; keeping it would nest a level per round trip.
     if (rel.rfind("images/", 0) == 0) rel = rel.substr(7);
@@ -192,7 +194,9 @@ void ImportNerfstudio(const ImportOptions& o, const fs::path& out) {
 void ImportImages(const ImportOptions& o, const fs::path& out) {
   std::vector<fs::path> images;
   for (const auto& entry : fs::directory_iterator(o.in)) {
-    if (entry.is_regular_file() && IsImageFile(entry.path())) images.push_back(entry.path());
+    if (entry.is_regular_file() && IsImageFile(entry.path())) {
+      images.push_back(ResolveInside(o.in, entry.path().filename().string(), fmt::format("--in '{}'", o.in.string())));
+    }
   }
   std::sort(images.begin(), images.end());
   MAVIS_CHECK_INPUT(!images.empty(), "--in '{}': no image files in the folder", o.in.string());

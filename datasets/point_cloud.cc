@@ -40,8 +40,8 @@ LabelledCloud ReadPlyCloud(const fs::path& path) {
   LabelledCloud cloud;
   cloud.points.resize(vertex->count);
   for (std::size_t i = 0; i < vertex->count; ++i) cloud.points[i] = {x[i], y[i], z[i]};
-  if (vertex->Has("label")) cloud.label = vertex->Get<std::uint8_t>("label");
-  if (vertex->Has("instance")) cloud.instance = vertex->Get<std::int32_t>("instance");
+  if (vertex->Has("label")) cloud.label = vertex->GetWhole<std::uint8_t>("label", path.string());
+  if (vertex->Has("instance")) cloud.instance = vertex->GetWhole<std::int32_t>("instance", path.string());
   return cloud;
 }
 
@@ -92,6 +92,15 @@ double DecodePcd(const unsigned char* p, const PcdField& f) {
         default: return get(std::uint64_t{});
       }
   }
+}
+
+// label and instance are whole numbers whatever the field type (DESIGN.md: uint8 and int32).
+template <typename T>
+T WholePcdValue(double v, const std::string& file, std::size_t point, const PcdField& f) {
+  MAVIS_CHECK_INPUT(IsWholeIn<T>(v), "{}: point {} field '{}' ({}{}): value {} must be a whole number in {}..{}", file,
+                    point, f.name, f.type, 8 * f.size, v, +std::numeric_limits<T>::min(),
+                    +std::numeric_limits<T>::max());
+  return static_cast<T>(v);
 }
 
 // LZF decompression as PCL's binary_compressed uses it; hand-written because no installed
@@ -201,6 +210,8 @@ LabelledCloud ReadPcdCloud(const fs::path& path) {
     }
   }
   MAVIS_CHECK_INPUT(!fields.empty(), "{}: PCD header has no FIELDS", file);
+  MAVIS_CHECK_INPUT(width < 0 || height == 0 || width <= std::numeric_limits<long long>::max() / height,
+                    "{}: WIDTH {} x HEIGHT {} is too large", file, width, height);
   if (points < 0) points = width * height;
   MAVIS_CHECK_INPUT(points >= 0, "{}: PCD header has neither POINTS nor WIDTH", file);
   MAVIS_CHECK_INPUT(width < 0 || points == width * height, "{}: POINTS {} != WIDTH {} x HEIGHT {}", file, points, width,
@@ -237,6 +248,10 @@ LabelledCloud ReadPcdCloud(const fs::path& path) {
   } else if (data == "binary") {
     MAVIS_CHECK_INPUT(n <= remaining / point_bytes, "{}: truncated: header says {} points ({} bytes), data has {} bytes",
                       file, n, n * point_bytes, remaining);
+  } else {
+    // LZF expands a byte to at most 88 (a 3-byte back reference copies up to 264 bytes).
+    MAVIS_CHECK_INPUT(n <= 88 * remaining / point_bytes, "{}: truncated: header says {} points, {} compressed bytes cannot hold them",
+                      file, n, remaining);
   }
   cloud.points.resize(n);
   if (label) cloud.label.resize(n);
@@ -246,8 +261,8 @@ LabelledCloud ReadPcdCloud(const fs::path& path) {
     if (f == xyz[0]) cloud.points[i].x() = static_cast<float>(v);
     else if (f == xyz[1]) cloud.points[i].y() = static_cast<float>(v);
     else if (f == xyz[2]) cloud.points[i].z() = static_cast<float>(v);
-    else if (f == label) cloud.label[i] = static_cast<std::uint8_t>(v);
-    else cloud.instance[i] = static_cast<std::int32_t>(v);
+    else if (f == label) cloud.label[i] = WholePcdValue<std::uint8_t>(v, file, i, *f);
+    else cloud.instance[i] = WholePcdValue<std::int32_t>(v, file, i, *f);
   };
   const PcdField* wanted[5] = {xyz[0], xyz[1], xyz[2], label, instance};
 

@@ -31,7 +31,9 @@ struct CloudWriteOptions {
 // .ply: element vertex with x y z (any numeric type), optional label and instance.
 // .pcd: PCL's format v0.7, DATA ascii, binary or binary_compressed; fields x y z, optional
 // label and instance (any numeric type, COUNT 1); other fields are skipped.
-// Throws InputError naming the file on a malformed header or truncated data.
+// Throws InputError naming the file on a malformed header or truncated data, and naming the
+// file, property, point and value on a label that is not a whole number in 0..255 or an
+// instance that is not a whole number in int32 range (whatever type the file stores them in).
 LabelledCloud ReadCloud(const std::filesystem::path& path);
 // Atomic. PCD writes label as U4 and instance as I4 so PCL's PointXYZL reads it.
 void WriteCloud(const std::filesystem::path& path, const LabelledCloud& cloud, const CloudWriteOptions& options = {});

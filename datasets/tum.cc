@@ -2,6 +2,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <unordered_map>
 
 #include <fmt/format.h>
 
@@ -13,6 +14,7 @@ namespace mavis {
 
 std::vector<TimedPose> ParseTum(const std::string& text, const std::string& where) {
   std::vector<TimedPose> poses;
+  std::unordered_map<double, int> line_of_time;  // poses are looked up by time: each must be unique
   std::size_t pos = 0;
   int line_no = 0;
   while (pos < text.size()) {
@@ -51,6 +53,9 @@ std::vector<TimedPose> ParseTum(const std::string& text, const std::string& wher
     const Eigen::Quaterniond q(v[7], v[4], v[5], v[6]);
     MAVIS_CHECK_INPUT(q.norm() > 1e-6, "{}:{}: quaternion ({}, {}, {}, {}) has norm {}, cannot be normalised", where,
                       line_no, v[4], v[5], v[6], v[7], q.norm());
+    const auto [first_use, unique] = line_of_time.emplace(v[0], line_no);
+    MAVIS_CHECK_INPUT(unique, "{}:{}: timestamp {} repeats the timestamp of line {}; each pose needs its own time",
+                      where, line_no, v[0], first_use->second);
     TimedPose p{v[0], {}};
     p.pose.translation = Eigen::Vector3d(v[1], v[2], v[3]);
     // Keep an already-unit quaternion bit for bit so write(read(x)) == x.

@@ -17,7 +17,8 @@ struct TimedPose {
 
 // Parses TUM text; `where` names the source in errors. Blank lines and lines starting with
 // '#' are skipped. Throws InputError with "where:line" on a line without exactly 8 numbers,
-// a non-finite value, or a quaternion too close to zero to normalise.
+// a non-finite value, a quaternion too close to zero to normalise, or a timestamp that an
+// earlier line already has (poses are matched to frames by time).
 std::vector<TimedPose> ParseTum(const std::string& text, const std::string& where);
 std::vector<TimedPose> ReadTum(const std::filesystem::path& path);
 

@@ -6,4 +6,4 @@ mavis_library(flight
 target_include_directories(mavis_flight SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(mavis_flight PRIVATE ${PCL_DEFINITIONS})
 # Planning, control and mission keep their own additions.
-include(${CMAKE_CURRENT_SOURCE_DIR}/planning.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/planning.cmake)

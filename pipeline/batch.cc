@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "datasets/json_fields.h"
 #include "datasets/site.h"
 #include "flight/mission/plan_stage.h"
 
@@ -30,8 +31,6 @@ std::string Joined(const std::set<std::string>& keys) {
   return out;
 }
 
-nlohmann::json ReadJson(const fs::path& path) { return nlohmann::json::parse(ReadTextFile(path)); }
-
 struct Selected {
   nlohmann::json instance;  // as the segment stage found it
   int site_instance = -1;   // the site's instance it matches (the orbit flies around it)
@@ -46,7 +45,7 @@ bool WantedClass(const nlohmann::json& config, const std::string& cls) {
 std::vector<Selected> SelectLogInstances(const nlohmann::json& config, const fs::path& instances_file) {
   const int max = config["instances"]["max"].get<int>();
   std::vector<Selected> out;
-  const nlohmann::json file = ReadJson(instances_file);
+  const nlohmann::json file = ReadJsonFile(instances_file);
   MAVIS_CHECK_INPUT(file.contains("instances") && file["instances"].is_array(), "{}: missing array 'instances'",
                     instances_file.string());
   for (const auto& j : file["instances"]) {
@@ -65,7 +64,7 @@ std::vector<Selected> SelectInstances(const nlohmann::json& config, const fs::pa
   const int max = config["instances"]["max"].get<int>();
   const std::vector<SiteInstance> truth = ReadInstancesFile(site_dir / "site.json");
   std::vector<Selected> out;
-  const nlohmann::json detected = ReadJson(segment_dir / "instances.json");
+  const nlohmann::json detected = ReadJsonFile(segment_dir / "instances.json");
   for (const auto& j : detected.at("instances")) {
     const SiteInstance found = InstanceFromJson(j, "instances.json");
     const std::string cls = j.value("class", "");
@@ -134,9 +133,10 @@ nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const fs::path
       value = fs::absolute(p).lexically_normal().string();
     }
   }
-  MAVIS_CHECK_INPUT(!config.contains("fly") || out["orbit"].empty(),
+  // Present at all, even empty: `orbit:` beside `fly:` says the user wants both.
+  MAVIS_CHECK_INPUT(!config.contains("fly") || !config.contains("orbit"),
                     "batch config: give 'fly' (autonomous flight) or 'orbit' (scripted capture), not both");
-  MAVIS_CHECK_INPUT(!config.contains("fly") || out["capture"].empty(),
+  MAVIS_CHECK_INPUT(!config.contains("fly") || !config.contains("capture"),
                     "batch config: with 'fly', camera options go in fly.capture");
   nlohmann::json& sel = out["instances"];
   for (const auto& [key, value] : sel.items())

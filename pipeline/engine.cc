@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -10,20 +11,24 @@
 #include <exception>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 #include <spdlog/spdlog.h>
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/hash.h"
 #include "core/parallel.h"
+#include "datasets/json_fields.h"
 
 namespace mavis {
 namespace fs = std::filesystem;
 
 namespace {
 
-constexpr int kManifestVersion = 1;
+// 2: outputs carry their SHA-256; the manifest records the input key and the code identity.
+constexpr int kManifestVersion = 2;
 
 class LocalExecutor : public Executor {
  public:
@@ -107,17 +112,10 @@ nlohmann::json ListOutputs(const fs::path& dir) {
   }
   std::sort(files.begin(), files.end());
   for (const auto& f : files) {
-    outputs.push_back({{"path", fs::relative(f, dir).generic_string()}, {"bytes", fs::file_size(f)}});
+    outputs.push_back(
+        {{"path", fs::relative(f, dir).generic_string()}, {"bytes", fs::file_size(f)}, {"sha256", Sha256OfPath(f)}});
   }
   return outputs;
-}
-
-nlohmann::json ReadJsonFile(const fs::path& path) {
-  try {
-    return nlohmann::json::parse(ReadTextFile(path));
-  } catch (const nlohmann::json::exception& e) {
-    ThrowInput("{}: not valid JSON: {}", path.string(), e.what());
-  }
 }
 
 fs::path RunRecordPath(const fs::path& work) { return work / "run.json"; }
@@ -126,24 +124,77 @@ bool IsForced(const std::set<std::string>& force, const StageSpec& spec) {
   return force.count(spec.id) > 0 || force.count(spec.type) > 0;
 }
 
+struct Result {
+  std::string key;
+  nlohmann::json manifest;
+};
+
+// The newest usable result of stage `id` (any key) that `accept` takes, if any.
+std::optional<Result> NewestResult(const fs::path& work, const std::string& id,
+                                   const std::function<bool(const nlohmann::json&)>& accept) {
+  std::optional<Result> best;
+  fs::file_time_type newest = fs::file_time_type::min();
+  std::error_code ec;
+  if (!fs::is_directory(work / id, ec)) return best;
+  for (const auto& entry : fs::directory_iterator(work / id)) {
+    nlohmann::json manifest;
+    if (!entry.is_directory() || entry.path().filename().string().front() == '.') continue;
+    if (!CheckStageResult(entry.path(), Verify::kSize, &manifest).empty() || !accept(manifest)) continue;
+    if (entry.last_write_time() >= newest) {
+      newest = entry.last_write_time();
+      best = Result{entry.path().filename().string(), std::move(manifest)};
+    }
+  }
+  return best;
+}
+
+// --ignore-code-changes: a stage without a usable result for its key takes the newest usable
+// result of the same inputs, whatever code made it.
+ChooseKey ReuseAcrossCodeChanges(const fs::path& work) {
+  return [work](const std::string& id, const std::string& input_key, const std::string& key) {
+    if (CheckStageResult(StageDir(work, id, key), Verify::kSize).empty()) return key;
+    const auto old = NewestResult(work, id, [&](const nlohmann::json& m) { return m.value("input_key", "") == input_key; });
+    if (!old) return key;
+    spdlog::warn("[{}] reusing the result {} of other code (--ignore-code-changes)", id, old->key.substr(0, 12));
+    return old->key;
+  };
+}
+
+ChooseKey KeyChoice(const fs::path& work, bool ignore_code_changes) {
+  return ignore_code_changes ? ReuseAcrossCodeChanges(work) : ChooseKey{};
+}
+
 }  // namespace
 
 std::unique_ptr<Executor> MakeLocalExecutor(int parallel_stages) {
   return std::make_unique<LocalExecutor>(parallel_stages);
 }
 
-WorkLock::WorkLock(const fs::path& work) {
+WorkLock::WorkLock(const fs::path& work) : path_(work / ".lock") {
+  created_work_ = !fs::exists(work);
   fs::create_directories(work);
-  const fs::path path = work / ".lock";
-  fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  MAVIS_CHECK_INPUT(fd_ >= 0, "{}: cannot open the work folder's lock file", path.string());
-  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
-    char holder[64] = {0};
-    const ssize_t n = ::pread(fd_, holder, sizeof(holder) - 1, 0);
+  // The lock file is removed when the run ends, so a run that holds the lock must check that
+  // the file it locked is still the one at the path (another run may have unlinked it in between).
+  for (int attempt = 0;; ++attempt) {
+    fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    MAVIS_CHECK_INPUT(fd_ >= 0, "{}: cannot open the work folder's lock file", path_.string());
+    if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+      char holder[64] = {0};
+      const ssize_t n = ::pread(fd_, holder, sizeof(holder) - 1, 0);
+      ::close(fd_);
+      fd_ = -1;
+      ThrowInput("work folder {} is in use by another mavis run ({}); wait for it or use another --work",
+                 work.string(), n > 0 ? std::string(holder, static_cast<std::size_t>(n)) : "unknown process");
+    }
+    struct stat locked {}, current {};
+    if (::fstat(fd_, &locked) == 0 && ::stat(path_.c_str(), &current) == 0 && locked.st_ino == current.st_ino &&
+        locked.st_dev == current.st_dev) {
+      break;
+    }
     ::close(fd_);
     fd_ = -1;
-    ThrowInput("work folder {} is in use by another mavis run ({}); wait for it or use another --work",
-               work.string(), n > 0 ? std::string(holder, static_cast<std::size_t>(n)) : "unknown process");
+    MAVIS_CHECK_INPUT(attempt < 100, "{}: the lock file keeps changing; is another run starting and stopping?",
+                      path_.string());
   }
   const std::string me = fmt::format("pid {} since {}", ::getpid(), NowIso());
   if (::ftruncate(fd_, 0) == 0) {
@@ -152,13 +203,61 @@ WorkLock::WorkLock(const fs::path& work) {
 }
 
 WorkLock::~WorkLock() {
-  if (fd_ >= 0) {
-    [[maybe_unused]] const int rc = ::ftruncate(fd_, 0);
-    ::close(fd_);  // releases the flock
-  }
+  if (fd_ < 0) return;
+  ::unlink(path_.c_str());  // while still held: a waiting run then retries on a new file
+  ::close(fd_);             // releases the flock
+  // A run that was rejected before any work leaves no trace, not even the folder it made.
+  std::error_code ec;
+  if (created_work_ && fs::is_empty(path_.parent_path(), ec)) fs::remove(path_.parent_path(), ec);
 }
 
 fs::path StageDir(const fs::path& work, const std::string& id, const std::string& key) { return work / id / key; }
+
+std::string CheckStageResult(const fs::path& dir, Verify level, nlohmann::json* manifest_out) {
+  const fs::path path = dir / "manifest.json";
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) return "manifest.json is missing";
+  nlohmann::json manifest;
+  try {
+    manifest = nlohmann::json::parse(ReadTextFile(path));
+  } catch (const std::exception&) {
+    return "manifest.json is not valid JSON";
+  }
+  if (!manifest.is_object() || manifest.value("format", "") != "mavis-manifest" || !manifest.contains("outputs") ||
+      !manifest["outputs"].is_array()) {
+    return "manifest.json is not a mavis manifest";
+  }
+  if (manifest.value("format_version", 0) != kManifestVersion) {
+    return fmt::format("manifest.json has format version {}, this mavis reads {}", manifest.value("format_version", 0),
+                       kManifestVersion);
+  }
+  for (const auto& output : manifest["outputs"]) {
+    std::string relative, sha256;
+    std::uintmax_t bytes = 0;
+    try {
+      relative = output.at("path").get<std::string>();
+      bytes = output.at("bytes").get<std::uintmax_t>();
+      sha256 = output.at("sha256").get<std::string>();
+    } catch (const nlohmann::json::exception&) {
+      return "manifest.json has a malformed output entry";
+    }
+    // The manifest is ours, so a lexical check is enough; ResolveInside would resolve every
+    // output's real path (a syscall per path component, for each of a log's thousands of frames).
+    const fs::path normal = fs::path(relative).lexically_normal();
+    if (normal.empty() || normal.is_absolute() || *normal.begin() == "..") {
+      return fmt::format("manifest.json lists '{}', outside the result", relative);
+    }
+    const fs::path file = dir / normal;
+    const std::uintmax_t size = fs::file_size(file, ec);
+    if (ec) return fmt::format("{} is missing", relative);
+    if (size != bytes) return fmt::format("{} has {} bytes, the manifest records {}", relative, size, bytes);
+    if (level == Verify::kContent && Sha256OfPath(file) != sha256) {
+      return fmt::format("{} differs from its recorded SHA-256", relative);
+    }
+  }
+  if (manifest_out != nullptr) *manifest_out = std::move(manifest);
+  return "";
+}
 
 int RemoveStaleStaging(const fs::path& work) {
   int removed = 0;
@@ -179,11 +278,16 @@ int RemoveStaleStaging(const fs::path& work) {
   return removed;
 }
 
-void ExecuteStage(const fs::path& work, const StageSpec& spec, const std::string& key,
+void ExecuteStage(const fs::path& work, const StageSpec& spec, const std::string& key, const std::string& input_key,
                   const std::map<std::string, std::string>& dep_keys, bool force) {
   const fs::path final_dir = StageDir(work, spec.id, key);
-  if (!force && fs::exists(final_dir / "manifest.json")) return;
+  if (!force && CheckStageResult(final_dir, Verify::kSize).empty()) return;
   const StageType& type = FindStageType(spec.type);
+  for (const auto& [name, dep] : spec.deps) {
+    const std::string problem = CheckStageResult(StageDir(work, dep, dep_keys.at(dep)), Verify::kSize);
+    MAVIS_CHECK_INPUT(problem.empty(), "stage '{}' needs the result of '{}', which is missing or damaged ({}); run the batch again",
+                      spec.id, dep, problem);
+  }
   StagingDir staging(final_dir);
   StageContext ctx;
   ctx.stage_id = spec.id;
@@ -211,6 +315,8 @@ void ExecuteStage(const fs::path& work, const StageSpec& spec, const std::string
                                    {"type", spec.type},
                                    {"version", type.version},
                                    {"key", key},
+                                   {"input_key", input_key},
+                                   {"code", type.code},
                                    {"parameters", spec.params},
                                    {"inputs", inputs},
                                    {"files", files},
@@ -226,31 +332,70 @@ std::vector<StageOutcome> RunStages(const std::vector<StageSpec>& specs, const R
                                     Executor& executor) {
   const std::vector<StageSpec> ordered = TopologicalOrder(specs);
   for (const auto& spec : ordered) FindStageType(spec.type);  // fail before any work on a typo
-  const std::map<std::string, std::string> keys = ComputeKeys(ordered);
+  const StageKeys keys = ComputeKeys(ordered, KeyChoice(options.work, options.ignore_code_changes));
 
   // Record the graph first, merged with stages of earlier phases of the same batch.
-  nlohmann::json record = fs::exists(RunRecordPath(options.work)) ? ReadJsonFile(RunRecordPath(options.work))
-                                                                  : nlohmann::json::object();
+  nlohmann::json record = nlohmann::json::object();
+  if (fs::exists(RunRecordPath(options.work))) {
+    try {
+      record = ReadJsonFile(RunRecordPath(options.work));
+    } catch (const InputError& e) {
+      spdlog::warn("{}; recording the graph anew", e.what());
+    }
+    if (!record.is_object()) record = nlohmann::json::object();
+  }
   record["format"] = "mavis-run";
   record["format_version"] = 1;
-  if (!record.contains("stages")) record["stages"] = nlohmann::json::object();
+  if (!record.contains("stages") || !record["stages"].is_object()) record["stages"] = nlohmann::json::object();
   for (const auto& spec : ordered) record["stages"][spec.id] = StageSpecToJson(spec);
   WriteFileAtomic(RunRecordPath(options.work), record.dump(2) + "\n");
 
+  // What runs: forced stages, stages without a result, and damaged results (forced, so the
+  // job replaces them).
+  std::map<std::string, bool> redo;  // id -> force
+  for (const auto& spec : ordered) {
+    const fs::path dir = StageDir(options.work, spec.id, keys.key.at(spec.id));
+    if (IsForced(options.force, spec)) {
+      redo[spec.id] = true;
+    } else if (!fs::exists(dir)) {
+      redo[spec.id] = false;
+    } else if (const std::string problem = CheckStageResult(dir, Verify::kSize); !problem.empty()) {
+      spdlog::warn("[{}] cached result is damaged ({}); redoing it", spec.id, problem);
+      redo[spec.id] = true;
+    } else {
+      spdlog::info("[{}] cached ({})", spec.id, keys.key.at(spec.id).substr(0, 12));
+    }
+  }
+  // Before a stage runs, the cached results it reads are checked byte for byte.
+  std::set<std::string> checked;
+  for (bool grew = true; grew;) {
+    grew = false;
+    for (const auto& spec : ordered) {
+      if (!redo.count(spec.id)) continue;
+      for (const auto& [name, dep] : spec.deps) {
+        if (redo.count(dep) || !checked.insert(dep).second) continue;
+        const std::string problem = CheckStageResult(StageDir(options.work, dep, keys.key.at(dep)), Verify::kContent);
+        if (problem.empty()) continue;
+        spdlog::warn("[{}] cached result is damaged ({}); redoing it", dep, problem);
+        redo[dep] = true;
+        grew = true;
+      }
+    }
+  }
+
   std::vector<Executor::Job> jobs;
   for (const auto& spec : ordered) {
-    const bool force = IsForced(options.force, spec);
-    const std::string& key = keys.at(spec.id);
-    if (!force && fs::exists(StageDir(options.work, spec.id, key) / "manifest.json")) {
-      spdlog::info("[{}] cached ({})", spec.id, key.substr(0, 12));
-      continue;
-    }
+    if (!redo.count(spec.id)) continue;
+    const bool force = redo.at(spec.id);
     Executor::Job job;
     job.id = spec.id;
     for (const auto& [name, dep] : spec.deps) job.after.push_back(dep);
-    job.run = [&options, &keys, spec, force] { ExecuteStage(options.work, spec, keys.at(spec.id), keys, force); };
+    job.run = [&options, &keys, spec, force] {
+      ExecuteStage(options.work, spec, keys.key.at(spec.id), keys.input.at(spec.id), keys.key, force);
+    };
     job.command = {options.mavis_binary, "stage-run", "--work", options.work.string(), "--stage", spec.id};
     if (force) job.command.push_back("--force");
+    if (options.ignore_code_changes) job.command.push_back("--ignore-code-changes");
     jobs.push_back(std::move(job));
   }
   if (!jobs.empty()) executor.Execute(jobs);
@@ -259,14 +404,13 @@ std::vector<StageOutcome> RunStages(const std::vector<StageSpec>& specs, const R
   for (const auto& spec : ordered) {
     StageOutcome o;
     o.id = spec.id;
-    o.key = keys.at(spec.id);
+    o.key = keys.key.at(spec.id);
     o.dir = StageDir(options.work, spec.id, o.key);
-    o.cached = std::none_of(jobs.begin(), jobs.end(), [&](const Executor::Job& j) { return j.id == spec.id; });
-    if (!fs::exists(o.dir / "manifest.json")) {
+    o.cached = !redo.count(spec.id);
+    if (!CheckStageResult(o.dir, Verify::kSize, &o.manifest).empty()) {
       throw std::runtime_error(fmt::format("stage '{}' finished without its outputs (a cluster job log is in {})",
                                            spec.id, (options.work / ".slurm").string()));
     }
-    o.manifest = ReadJsonFile(o.dir / "manifest.json");
     outcomes.push_back(std::move(o));
   }
   return outcomes;
@@ -276,26 +420,24 @@ static std::vector<StageSpec> RecordedSpecs(const fs::path& work) {
   const fs::path record_path = RunRecordPath(work);
   MAVIS_CHECK_INPUT(fs::exists(record_path), "{}: no run recorded in this work folder (no run.json)", work.string());
   const nlohmann::json record = ReadJsonFile(record_path);
+  MAVIS_CHECK_INPUT(record.is_object() && record.contains("stages") && record["stages"].is_object(),
+                    "{}: no 'stages' recorded", record_path.string());
   std::vector<StageSpec> specs;
-  for (const auto& [id, spec] : record.at("stages").items()) specs.push_back(StageSpecFromJson(spec));
+  for (const auto& [id, spec] : record["stages"].items()) specs.push_back(StageSpecFromJson(spec));
   return TopologicalOrder(specs);
 }
 
-void RunRecordedStage(const fs::path& work, const std::string& id, bool force) {
+void RunRecordedStage(const fs::path& work, const std::string& id, bool force, bool ignore_code_changes) {
   const std::vector<StageSpec> ordered = RecordedSpecs(work);
   auto it = std::find_if(ordered.begin(), ordered.end(), [&](const StageSpec& s) { return s.id == id; });
   MAVIS_CHECK_INPUT(it != ordered.end(), "{}: run.json has no stage '{}'", work.string(), id);
-  const auto keys = ComputeKeys(ordered);
-  for (const auto& [name, dep] : it->deps) {
-    MAVIS_CHECK_INPUT(fs::exists(StageDir(work, dep, keys.at(dep)) / "manifest.json"),
-                      "stage '{}' needs '{}', which has not completed", id, dep);
-  }
-  ExecuteStage(work, *it, keys.at(id), keys, force);
+  const StageKeys keys = ComputeKeys(ordered, KeyChoice(work, ignore_code_changes));
+  ExecuteStage(work, *it, keys.key.at(id), keys.input.at(id), keys.key, force);
 }
 
-std::vector<StageStatus> WorkStatus(const fs::path& work) {
+std::vector<StageStatus> WorkStatus(const fs::path& work, Verify level) {
   const std::vector<StageSpec> ordered = RecordedSpecs(work);
-  std::map<std::string, std::string> keys;
+  StageKeys keys;
   try {
     keys = ComputeKeys(ordered);
   } catch (const InputError& e) {
@@ -305,21 +447,18 @@ std::vector<StageStatus> WorkStatus(const fs::path& work) {
   for (const auto& spec : ordered) {
     StageStatus row;
     row.id = spec.id;
-    row.key = keys.at(spec.id);
+    row.key = keys.key.at(spec.id);
     const fs::path dir = StageDir(work, spec.id, row.key);
-    if (fs::exists(dir / "manifest.json")) {
-      row.state = StageState::kCached;
-      row.manifest = ReadJsonFile(dir / "manifest.json");
-    } else if (fs::exists(work / spec.id)) {
-      // An output for other inputs or another version exists: the newest one is stale.
-      fs::file_time_type newest = fs::file_time_type::min();
-      for (const auto& entry : fs::directory_iterator(work / spec.id)) {
-        if (fs::exists(entry.path() / "manifest.json") && entry.last_write_time() >= newest) {
-          newest = entry.last_write_time();
-          row.state = StageState::kStale;
-          row.manifest = ReadJsonFile(entry.path() / "manifest.json");
-        }
-      }
+    if (fs::exists(dir)) {
+      row.reason = CheckStageResult(dir, level, &row.manifest);
+      row.state = row.reason.empty() ? StageState::kCached : StageState::kDamaged;
+    } else if (auto newest = NewestResult(work, spec.id, [](const nlohmann::json&) { return true; })) {
+      // A result for other inputs or other code exists: the newest one is stale.
+      row.state = StageState::kStale;
+      row.manifest = std::move(newest->manifest);
+      if (row.manifest.value("input_key", "") != keys.input.at(spec.id)) row.reason = "inputs changed";
+      else if (row.manifest.value("code", "") != FindStageType(spec.type).code) row.reason = "code changed";
+      else row.reason = "an input's code changed";
     }
     rows.push_back(std::move(row));
   }

@@ -61,19 +61,6 @@ StageSpec StageSpecFromJson(const nlohmann::json& json) {
   return spec;
 }
 
-static std::string KeyWithFileHashes(const StageSpec& spec, const std::map<std::string, std::string>& dep_keys,
-                                     const std::map<std::string, std::string>& file_hashes) {
-  nlohmann::json deps = nlohmann::json::object();
-  for (const auto& [name, id] : spec.deps) deps[name] = dep_keys.at(id);
-  // nlohmann::json objects are ordered maps, so dump() is canonical.
-  const nlohmann::json canonical = {{"type", spec.type},
-                                    {"version", FindStageType(spec.type).version},
-                                    {"params", spec.params},
-                                    {"deps", deps},
-                                    {"files", file_hashes}};
-  return Sha256Hex(canonical.dump());
-}
-
 std::vector<StageSpec> TopologicalOrder(const std::vector<StageSpec>& specs) {
   std::map<std::string, const StageSpec*> by_id;
   for (const auto& s : specs) {
@@ -102,18 +89,34 @@ std::vector<StageSpec> TopologicalOrder(const std::vector<StageSpec>& specs) {
   return ordered;
 }
 
-std::map<std::string, std::string> ComputeKeys(const std::vector<StageSpec>& ordered) {
+StageKeys ComputeKeys(const std::vector<StageSpec>& ordered, const ChooseKey& choose) {
   std::map<std::string, std::string> path_hashes;  // the same folder feeds many stages
-  std::map<std::string, std::string> keys;
+  StageKeys keys;
   for (const auto& spec : ordered) {
-    std::map<std::string, std::string> file_hashes;
+    const StageType& type = FindStageType(spec.type);
+    nlohmann::json files = nlohmann::json::object();
     for (const auto& [name, path] : spec.files) {
       const std::string p = std::filesystem::absolute(path).lexically_normal().string();
       auto it = path_hashes.find(p);
       if (it == path_hashes.end()) it = path_hashes.emplace(p, Sha256OfPath(path)).first;
-      file_hashes[name] = it->second;
+      files[name] = it->second;
     }
-    keys[spec.id] = KeyWithFileHashes(spec, keys, file_hashes);
+    nlohmann::json dep_inputs = nlohmann::json::object(), dep_keys = nlohmann::json::object();
+    for (const auto& [name, id] : spec.deps) {
+      dep_inputs[name] = keys.input.at(id);
+      dep_keys[name] = keys.key.at(id);
+    }
+    // nlohmann::json objects are ordered maps, so dump() is canonical.
+    const std::string input = Sha256Hex(nlohmann::json{{"type", spec.type},
+                                                       {"version", type.version},
+                                                       {"params", spec.params},
+                                                       {"deps", dep_inputs},
+                                                       {"files", files}}
+                                            .dump());
+    const std::string key =
+        Sha256Hex(nlohmann::json{{"input", input}, {"code", type.code}, {"deps", dep_keys}}.dump());
+    keys.input[spec.id] = input;
+    keys.key[spec.id] = choose ? choose(spec.id, input, key) : key;
   }
   return keys;
 }

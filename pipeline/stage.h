@@ -21,12 +21,14 @@ struct StageContext {
   std::map<std::string, std::filesystem::path> files;   // input name -> user file or folder
 };
 
-// Code of one kind of stage. Bump `version` whenever its outputs would change for the same
-// inputs: the version is part of the cache key.
+// Code of one kind of stage. `code` identifies the code that computes its outputs (for the
+// built-in stages, CodeIdentity() of the modules it calls), so a changed algorithm is never
+// answered from results of the old one; bump `version` when an output's format changes.
 struct StageType {
   std::string name;
   int version = 1;
   std::function<nlohmann::json(const StageContext&)> run;
+  std::string code;
 };
 
 void RegisterStageType(StageType type);
@@ -50,9 +52,18 @@ StageSpec StageSpecFromJson(const nlohmann::json& json);
 // dependencies, duplicate ids or cycles.
 std::vector<StageSpec> TopologicalOrder(const std::vector<StageSpec>& specs);
 
-// Cache keys of every spec (given in topological order): SHA-256 of the stage type, its
-// version, the canonical parameters, the keys of its dependencies and the content hashes of
-// its files (each file hashed once).
-std::map<std::string, std::string> ComputeKeys(const std::vector<StageSpec>& ordered);
+// The two keys of every spec (given in topological order), SHA-256 both. `input` is what was
+// asked: the stage type, its version, the canonical parameters, the content hashes of its files
+// (each file hashed once) and its dependencies' input keys. `key`, the name of the result's
+// folder, adds the stage's code identity and its dependencies' keys, so a code change makes
+// stale the stages whose code changed and every stage downstream of them.
+struct StageKeys {
+  std::map<std::string, std::string> input;
+  std::map<std::string, std::string> key;
+};
+// `choose(id, input_key, key)` may name another key for a stage (a result to reuse; its
+// dependents' keys then follow it); by default every stage keeps its own.
+using ChooseKey = std::function<std::string(const std::string& id, const std::string& input_key, const std::string& key)>;
+StageKeys ComputeKeys(const std::vector<StageSpec>& ordered, const ChooseKey& choose = {});
 
 }  // namespace mavis

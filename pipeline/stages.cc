@@ -13,6 +13,7 @@
 #include "flight/mission/plan_stage.h"
 #include "flight/perception/segment.h"
 #include "pipeline/batch.h"
+#include "pipeline/code_identity.h"
 #include "pipeline/options.h"
 #include "pipeline/report.h"
 #include "quality/triage.h"
@@ -154,16 +155,17 @@ void CheckBatchOptions(const nlohmann::json& config) {
 void RegisterBuiltinStages() {
   static std::once_flag once;
   std::call_once(once, [] {
-    RegisterStageType({"site", 1, RunSiteStage});
-    RegisterStageType({"survey", 2, RunSurveyStage});
-    RegisterStageType({"segment", 3, RunSegmentStage});
-    RegisterStageType({"capture", 3, RunCaptureStage});
-    RegisterStageType({"plan", 4, RunPlanStage});
-    RegisterStageType({"fly", 5, RunFlyStage});
-    RegisterStageType({"triage", 4, RunTriageStage});
-    RegisterStageType({"refine", 2, RunRefineStage});
-    RegisterStageType({"splat", 2, RunSplatStage});
-    RegisterStageType({"report", 2, RunReportStage});
+    // Each stage's code: the modules it calls (and, through their includes, those below).
+    RegisterStageType({"site", 1, RunSiteStage, CodeIdentity({"datasets"})});
+    RegisterStageType({"survey", 2, RunSurveyStage, CodeIdentity({"capture"})});
+    RegisterStageType({"segment", 3, RunSegmentStage, CodeIdentity({"flight/perception"})});
+    RegisterStageType({"capture", 3, RunCaptureStage, CodeIdentity({"capture"})});
+    RegisterStageType({"plan", 4, RunPlanStage, CodeIdentity({"flight/mission"})});
+    RegisterStageType({"fly", 5, RunFlyStage, CodeIdentity({"flight/mission"})});
+    RegisterStageType({"triage", 4, RunTriageStage, CodeIdentity({"quality"})});
+    RegisterStageType({"refine", 2, RunRefineStage, CodeIdentity({"recon"})});
+    RegisterStageType({"splat", 2, RunSplatStage, CodeIdentity({"splatting"})});
+    RegisterStageType({"report", 2, RunReportStage, CodeIdentity({"pipeline/report"})});
   });
 }
 

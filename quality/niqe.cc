@@ -4,18 +4,23 @@
 
 #include <algorithm>
 #include <atomic>
+#include <charconv>
 #include <cmath>
 #include <cstring>
 #include <limits>
 #include <mutex>
+#include <stdexcept>
+#include <string_view>
 
 #include <Eigen/Eigenvalues>
 #include <opencv2/imgproc.hpp>
+#include <yaml-cpp/yaml.h>
 
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/image.h"
 #include "core/parallel.h"
+#include "quality/image_file.h"
 
 namespace mavis {
 
@@ -549,33 +554,56 @@ NiqeModel FitNiqeModel(const std::vector<std::filesystem::path>& images, const N
   options.Check();
   std::vector<Eigen::MatrixXd> blocks(images.size());
   ParallelFor(images.size(), [&](std::size_t begin, std::size_t end) {
-    for (std::size_t i = begin; i < end; ++i) blocks[i] = SharpBlocks(ReadImage(images[i]), options, images[i].string());
+    for (std::size_t i = begin; i < end; ++i) blocks[i] = SharpBlocks(ReadImageChecked(images[i]), options, images[i].string());
   });
   return ModelFromBlocks(blocks, fmt::format("fit of {} images", images.size()));
 }
 
+// OpenCV's YAML layout (`!!opencv-matrix` with rows, cols, dt, data) read with yaml-cpp:
+// OpenCV 4.6's own parser loops forever on some corrupt files (docs/fuzzing.md).
 NiqeModel ParseNiqeModel(const std::string& yaml, const std::string& where) {
-  cv::FileStorage fs;
+  std::string text = yaml;
+  // OpenCV writes "%YAML:1.0", which is no YAML directive; the document follows on the next line.
+  if (text.rfind("%YAML:", 0) == 0) text.erase(0, std::min(text.find('\n'), text.size()));
+  YAML::Node root;
   try {
-    fs.open(yaml, cv::FileStorage::READ | cv::FileStorage::MEMORY | cv::FileStorage::FORMAT_YAML);
-  } catch (const cv::Exception& e) {
-    ThrowInput("{}: not an OpenCV YAML file: {}", where, e.err);
+    root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    ThrowInput("{}: not a YAML file: {}", where, e.what());
   }
-  MAVIS_CHECK_INPUT(fs.isOpened(), "{}: not an OpenCV YAML file", where);
+  MAVIS_CHECK_INPUT(root.IsMap(), "{}: not a YAML mapping with the fields 'mu' and 'cov'", where);
   auto read = [&](const char* name, int rows, int cols) {
-    cv::FileNode node = fs[name];
-    MAVIS_CHECK_INPUT(!node.empty(), "{}: field '{}' is missing", where, name);
-    cv::Mat m;
+    const YAML::Node node = root[name];
+    MAVIS_CHECK_INPUT(node.IsDefined() && !node.IsNull(), "{}: field '{}' is missing", where, name);
+    MAVIS_CHECK_INPUT(node.IsMap() && node["rows"] && node["cols"] && node["data"],
+                      "{}: field '{}' is not an opencv-matrix (rows, cols, data)", where, name);
+    long long r = 0, c = 0;
     try {
-      node >> m;
-    } catch (const cv::Exception& e) {
-      ThrowInput("{}: field '{}' is not a matrix: {}", where, name, e.err);
+      r = node["rows"].as<long long>();
+      c = node["cols"].as<long long>();
+    } catch (const YAML::Exception&) {
+      ThrowInput("{}: field '{}' has no whole rows and cols", where, name);
     }
-    MAVIS_CHECK_INPUT(!m.empty() && m.channels() == 1, "{}: field '{}' is not a matrix", where, name);
-    MAVIS_CHECK_INPUT(m.rows == rows && m.cols == cols, "{}: field '{}' is {}x{}, expected {}x{}", where, name,
-                      m.rows, m.cols, rows, cols);
-    m.convertTo(m, CV_64F);
-    MAVIS_CHECK_INPUT(cv::checkRange(m), "{}: field '{}' has non-finite values", where, name);
+    MAVIS_CHECK_INPUT(r == rows && c == cols, "{}: field '{}' is {}x{}, expected {}x{}", where, name, r, c, rows, cols);
+    const YAML::Node data = node["data"];
+    MAVIS_CHECK_INPUT(data.IsSequence() && data.size() == static_cast<std::size_t>(rows) * cols,
+                      "{}: field '{}' has {} values, expected {}", where, name, data.IsSequence() ? data.size() : 0,
+                      rows * cols);
+    cv::Mat m(rows, cols, CV_64F);
+    int i = 0;
+    for (const YAML::Node& value : data) {
+      // from_chars, not as<double>(): yaml-cpp converts through a stringstream per value, which
+      // made a 5 KB model take most of the fuzzer's 1 s under ASan.
+      double v = 0;
+      std::string_view t = value.IsScalar() ? std::string_view(value.Scalar()) : std::string_view();
+      if (!t.empty() && t.front() == '+') t.remove_prefix(1);
+      const auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
+      MAVIS_CHECK_INPUT(!t.empty() && ec == std::errc() && end == t.data() + t.size(),
+                        "{}: field '{}' value {} is not a number", where, name, i);
+      MAVIS_CHECK_INPUT(std::isfinite(v), "{}: field '{}' has non-finite values", where, name);
+      m.at<double>(i / cols, i % cols) = v;
+      ++i;
+    }
     return m;
   };
   const cv::Mat mu = read("mu", 1, kNiqeFeatures);

@@ -262,15 +262,16 @@ class Reader {
  public:
   Reader(std::string data, std::filesystem::path path) : data_(std::move(data)), path_(std::move(path)) {}
   void Bytes(void* p, std::size_t n) {
-    MAVIS_CHECK_INPUT(pos_ + n <= data_.size(), "{}: truncated checkpoint", path_.string());
-    std::memcpy(p, data_.data() + pos_, n);
+    MAVIS_CHECK_INPUT(n <= data_.size() - pos_, "{}: truncated checkpoint", path_.string());
+    if (n > 0) std::memcpy(p, data_.data() + pos_, n);  // an empty vector's data() may be null
     pos_ += n;
   }
   template <typename T>
   void Vector(std::vector<T>* v) {
     std::uint64_t n = 0;
     Bytes(&n, sizeof(n));
-    MAVIS_CHECK_INPUT(n * sizeof(T) <= data_.size() - pos_, "{}: truncated checkpoint", path_.string());
+    // Divided, not multiplied: n * sizeof(T) wraps for n >= 2^62 and would pass.
+    MAVIS_CHECK_INPUT(n <= (data_.size() - pos_) / sizeof(T), "{}: truncated checkpoint", path_.string());
     v->resize(n);
     Bytes(v->data(), n * sizeof(T));
   }

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 
 #include <spdlog/spdlog.h>
 
@@ -24,6 +25,7 @@ void PlanOptions::Check() const {
   MAVIS_CHECK_INPUT(inflation >= 0, "plan: inflation must be >= 0, got {}", inflation);
   MAVIS_CHECK_INPUT(transit_speed > 0 && scan_speed > 0, "plan: transit_speed and scan_speed must be positive ({}, {})",
                     transit_speed, scan_speed);
+  MAVIS_CHECK_INPUT(yaw_rate > 0 && std::isfinite(yaw_rate), "plan: yaw_rate must be positive, got {}", yaw_rate);
 }
 
 void SafeBand(const std::vector<SiteInstance>& instances, double z_min, double z_max, const ScanPathOptions& options,
@@ -215,11 +217,17 @@ void WritePlan(const MissionPlan& plan, const Camera& camera, const PlanOptions&
   std::filesystem::create_directories(staging.path() / "paths");
   for (const InstancePlan& p : plan.instances) {
     std::vector<TimedPose> poses;
-    double s = 0.0;
+    double t = 0.0;
     for (std::size_t i = 0; i < p.path.waypoints.size(); ++i) {
       const ScanWaypoint& w = p.path.waypoints[i];
-      if (i > 0) s += (w.position - p.path.waypoints[i - 1].position).norm();
-      poses.push_back({s / options.scan_speed, Rigid3d(CameraRotationFromYaw(w.yaw), w.position)});
+      if (i > 0) {
+        // The slower of moving and turning: two views from one spot (hidden views at ±35°)
+        // get distinct times, as a TUM file needs, and so does a repeated waypoint (1 ms).
+        const ScanWaypoint& prev = p.path.waypoints[i - 1];
+        const double turn = std::abs(std::remainder(w.yaw - prev.yaw, 2 * std::numbers::pi));
+        t += std::max({(w.position - prev.position).norm() / options.scan_speed, turn / options.yaw_rate, 1e-3});
+      }
+      poses.push_back({t, Rigid3d(CameraRotationFromYaw(w.yaw), w.position)});
     }
     WriteTum(staging.path() / "paths" / (std::to_string(p.instance.id) + ".tum"), poses);
   }

@@ -24,6 +24,7 @@ struct PlanOptions {
   double inflation = 0.3;       // world model inflation (metres)
   double transit_speed = 2.0;   // m/s between instances
   double scan_speed = 0.5;      // m/s along scan paths (sets the TUM timestamps)
+  double yaw_rate = 1.0;        // rad/s: a turn takes time in the timestamps too (a turn on the spot)
   bool has_start = false;       // false: start at the first instance's entry
   Eigen::Vector3d start = Eigen::Vector3d::Zero();
   // Walls: views added where clutter hides cells from the sweep (max_views 0: none).
@@ -39,7 +40,7 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(HiddenViewOptions, cell, step, l
                                                 occluder_cell, occluder_radius, direction_bin_deg)
 // A batch config's plan options (a start point is a command-line option only).
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PlanOptions, scan, resolution, inflation, transit_speed, scan_speed,
-                                                hidden_views)
+                                                yaw_rate, hidden_views)
 
 // The camera scan paths are planned for unless told otherwise (W, H, fx, fy, cx, cy); the
 // flight renders it scaled by FlyOptions::camera_scale.

@@ -12,18 +12,21 @@
 namespace mavis {
 
 void CsfOptions::Check() const {
-  MAVIS_CHECK_INPUT(cloth_resolution > 0.0 && std::isfinite(cloth_resolution),
-                    "csf.cloth_resolution must be > 0, got {}", cloth_resolution);
-  MAVIS_CHECK_INPUT(rigidness >= 1 && rigidness <= 10, "csf.rigidness must be in [1, 10], got {}", rigidness);
+  auto positive = [](double v, const char* name) {
+    MAVIS_CHECK_INPUT(v > 0.0 && std::isfinite(v), "csf.{} must be finite and > 0, got {}", name, v);
+  };
+  positive(cloth_resolution, "cloth_resolution");
+  MAVIS_CHECK_INPUT(rigidness >= 1 && rigidness <= 3, "csf.rigidness must be in [1, 3], got {}", rigidness);
   MAVIS_CHECK_INPUT(time_step > 0.0 && time_step <= 2.0, "csf.time_step must be in (0, 2], got {}", time_step);
-  MAVIS_CHECK_INPUT(class_threshold > 0.0, "csf.class_threshold must be > 0, got {}", class_threshold);
+  positive(class_threshold, "class_threshold");
   MAVIS_CHECK_INPUT(iterations >= 1 && iterations <= 100000, "csf.iterations must be in [1, 100000], got {}",
                     iterations);
-  MAVIS_CHECK_INPUT(gravity > 0.0, "csf.gravity must be > 0, got {}", gravity);
+  positive(gravity, "gravity");
   MAVIS_CHECK_INPUT(damping >= 0.0 && damping < 1.0, "csf.damping must be in [0, 1), got {}", damping);
-  MAVIS_CHECK_INPUT(smoothing_height > 0.0, "csf.smoothing_height must be > 0, got {}", smoothing_height);
-  MAVIS_CHECK_INPUT(min_level_area >= 0.0, "csf.min_level_area must be >= 0, got {}", min_level_area);
-  MAVIS_CHECK_INPUT(convergence > 0.0, "csf.convergence must be > 0, got {}", convergence);
+  positive(smoothing_height, "smoothing_height");
+  MAVIS_CHECK_INPUT(min_level_area >= 0.0 && std::isfinite(min_level_area),
+                    "csf.min_level_area must be finite and >= 0, got {}", min_level_area);
+  positive(convergence, "convergence");
 }
 
 Cloth::Cloth(const CsfOptions& options, Eigen::Vector2d origin, int cols, int rows, double start_height)
@@ -222,8 +225,10 @@ CsfResult RunCsf(const CsfOptions& options, const std::vector<Eigen::Vector3f>& 
   const double res = options.cloth_resolution;
   const Eigen::Vector2d origin = lo - Eigen::Vector2d::Constant(res);
   const double cols_d = std::ceil((hi.x() - lo.x()) / res) + 3, rows_d = std::ceil((hi.y() - lo.y()) / res) + 3;
-  MAVIS_CHECK_INPUT(cols_d * rows_d <= 5e7, "csf: cloud extent {:.1f} x {:.1f} m needs {:.0f} particles at "
-                    "cloth_resolution {} m; raise the resolution", hi.x() - lo.x(), hi.y() - lo.y(), cols_d * rows_d, res);
+  MAVIS_CHECK_INPUT(cols_d * rows_d <= 5e7,
+                    "csf: cloud extent {:.4g} x {:.4g} m needs {:.3g} particles at cloth_resolution {} m; raise "
+                    "the resolution or look for stray points",
+                    hi.x() - lo.x(), hi.y() - lo.y(), cols_d * rows_d, res);
   const int cols = static_cast<int>(cols_d), rows = static_cast<int>(rows_d);
   result.cloth = Cloth(options, origin, cols, rows, top + 0.05);
   Cloth& cloth = result.cloth;

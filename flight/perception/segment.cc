@@ -20,9 +20,11 @@
 #include <pcl/search/kdtree.h>
 #include <pcl/segmentation/extract_clusters.h>
 #include <pcl/segmentation/sac_segmentation.h>
+#include <spdlog/spdlog.h>
 
 #include "core/error.h"
 #include "core/parallel.h"
+#include "core/stats.h"
 
 namespace mavis {
 
@@ -35,7 +37,8 @@ void SegmentOptions::Check() const {
   positive(min_room_height, "min_room_height");
   positive(plane_distance, "plane_distance");
   positive(surface_band, "surface_band");
-  MAVIS_CHECK_INPUT(roof_band >= 0.0, "segment.roof_band must be >= 0, got {}", roof_band);
+  MAVIS_CHECK_INPUT(roof_band >= 0.0 && std::isfinite(roof_band), "segment.roof_band must be finite and >= 0, got {}",
+                    roof_band);
   positive(wall_min_length, "wall_min_length");
   positive(wall_min_height, "wall_min_height");
   positive(wall_gap, "wall_gap");
@@ -1025,12 +1028,49 @@ Segmentation Segmenter::Run() {
 
 }  // namespace
 
+std::vector<std::uint8_t> FarFromTheMap(const std::vector<Eigen::Vector3f>& points) {
+  std::vector<std::uint8_t> far(points.size(), 0);
+  for (int axis = 0; axis < 3; ++axis) {
+    std::vector<double> values;
+    values.reserve(points.size());
+    for (const auto& p : points) {
+      if (p.allFinite()) values.push_back(p[axis]);
+    }
+    if (values.empty()) return far;
+    const double lo = Quantile(values, 0.001), hi = Quantile(values, 0.999);
+    const double margin = 0.5 * (hi - lo) + 1.0;
+    for (std::size_t i = 0; i < points.size(); ++i) {
+      const float v = points[i][axis];
+      far[i] |= std::isfinite(v) && (v < lo - margin || v > hi + margin);
+    }
+  }
+  return far;
+}
+
 Segmentation Segment(const SegmentOptions& options, const std::vector<Eigen::Vector3f>& points) {
   options.Check();
   // PCL reports each degenerate RANSAC sample as an error; they are expected here, so silence it.
   pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
   const auto t = Clock::now();
-  Segmentation s = Segmenter(options, points).Run();
+  const std::vector<std::uint8_t> far = FarFromTheMap(points);
+  const std::size_t far_points = std::count(far.begin(), far.end(), 1);
+  Segmentation s;
+  if (far_points == 0) {
+    s = Segmenter(options, points).Run();
+  } else {
+    // Left out as non-finite points are: every step skips them, and they stay label 0.
+    std::vector<Eigen::Vector3f> kept = points;
+    Eigen::Vector3f far_sample = Eigen::Vector3f::Zero();
+    for (std::size_t i = 0; i < kept.size(); ++i) {
+      if (!far[i]) continue;
+      far_sample = kept[i];
+      kept[i].setConstant(std::numeric_limits<float>::quiet_NaN());
+    }
+    spdlog::warn("segment: {} point(s) far outside the map left unlabelled (e.g. ({:.4g}, {:.4g}, {:.4g}))",
+                 far_points, far_sample.x(), far_sample.y(), far_sample.z());
+    s = Segmenter(options, kept).Run();
+  }
+  s.far_points = far_points;
   s.timings["total"] = Since(t);
   return s;
 }

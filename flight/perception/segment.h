@@ -77,10 +77,17 @@ struct Segmentation {
   Eigen::Vector3d ground_normal = Eigen::Vector3d::UnitZ();
   Eigen::Vector3d roof_normal = -Eigen::Vector3d::UnitZ();
   bool ground_found = false, roof_found = false;
+  std::size_t far_points = 0;  // finite points left out as far outside the map (FarFromTheMap)
   nlohmann::json timings = nlohmann::json::object();  // seconds per step
 };
 
-// Segments the points (non-finite ones stay label 0, instance -1). Instance ids are 0..n-1.
+// Points far outside the bulk of the map: beyond the 0.1 % / 99.9 % quantiles of x, y or z by
+// more than half the span between them (plus 1 m). One corrupt coordinate (a bit flip that puts
+// a point 150 km away) would otherwise stretch the cloth and every grid to the far point.
+std::vector<std::uint8_t> FarFromTheMap(const std::vector<Eigen::Vector3f>& points);
+
+// Segments the points (non-finite ones and those FarFromTheMap stay label 0, instance -1).
+// Instance ids are 0..n-1.
 Segmentation Segment(const SegmentOptions& options, const std::vector<Eigen::Vector3f>& points);
 
 // instances.json: {"instances": [InstanceToJson + "points" (+ "axis" for columns)], ...}.

@@ -167,6 +167,7 @@ nlohmann::json RunSegment(const SegmentOptions& options, const std::filesystem::
 
   nlohmann::json result;
   result["points"] = segments.size();
+  result["far_points"] = s.far_points;
   std::map<std::string, int> classes;
   for (const SiteInstance& in : s.instances) ++classes[LabelName(in.label)];
   result["instances"] = classes;

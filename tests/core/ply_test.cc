@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <limits>
 
 #include <gtest/gtest.h>
@@ -81,6 +82,22 @@ TEST(Ply, HeaderLyingAboutCountFailsBeforeAllocating) {
   }
 }
 
+// Found by tests/fuzz (ply): a binary element without properties has rows of zero bytes, so no
+// byte count bounded it and 2^31 empty rows looped for seconds.
+TEST(Ply, RowsWithoutPropertiesAreBoundedByTheFileSize) {
+  const fs::path path = fs::temp_directory_path() / "mavis_ply_empty_rows.ply";
+  WriteRaw(path, "ply\nformat binary_little_endian 1.0\nelement nothing 2147483648\nend_header\n" + std::string(100, '\0'));
+  try {
+    ReadPly(path);
+    FAIL() << "expected an error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("announces 2147483648 rows"), std::string::npos) << e.what();
+  }
+  // As many empty rows as bytes left still read.
+  WriteRaw(path, "ply\nformat binary_little_endian 1.0\nelement nothing 3\nend_header\n\n\n\n");
+  EXPECT_EQ(ReadPly(path).Require("nothing").count, 3u);
+}
+
 TEST(Ply, MalformedHeaderAndValues) {
   const fs::path path = fs::temp_directory_path() / "mavis_ply_bad.ply";
   WriteRaw(path, "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n");
@@ -91,6 +108,54 @@ TEST(Ply, MalformedHeaderAndValues) {
   EXPECT_THROW(ReadPly(path), InputError);
   WriteRaw(path, "PLY?");
   EXPECT_THROW(ReadPly(path), InputError);
+}
+
+std::string ErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Ply, GetWholeRefusesFractionsAndValuesOutOfRange) {
+  PlyElement v{"vertex", 0, {}};
+  v.Set<std::uint16_t>("label", {0, 4, 300});
+  v.Set<float>("flabel", {1.0f, 2.7f, 3.0f});
+  v.Set<double>("instance", {-1.0, 7.0, 2.5});
+  v.Set<std::int32_t>("wide", {-1, 255, 256});
+  // Before: 300 became 44 (a label that counts nowhere) and 2.7 became 2.
+  EXPECT_EQ(ErrorOf([&] { v.GetWhole<std::uint8_t>("label", "truth.ply"); }),
+            "truth.ply: element 'vertex' row 2 property 'label' (ushort): value 300 must be a whole number in 0..255");
+  EXPECT_EQ(ErrorOf([&] { v.GetWhole<std::uint8_t>("flabel", "truth.ply"); }),
+            "truth.ply: element 'vertex' row 1 property 'flabel' (float): value 2.7 must be a whole number in 0..255");
+  EXPECT_EQ(ErrorOf([&] { v.GetWhole<std::int32_t>("instance", "truth.ply"); }),
+            "truth.ply: element 'vertex' row 2 property 'instance' (double): value 2.5 must be a whole number in "
+            "-2147483648..2147483647");
+  EXPECT_THROW(v.GetWhole<std::uint8_t>("wide", "truth.ply"), InputError);  // -1
+  // Whole values in range convert whatever the stored type.
+  PlyElement ok{"vertex", 0, {}};
+  ok.Set<float>("label", {0.f, 4.f, 255.f});
+  ok.Set<double>("instance", {-1.0, 2147483647.0, -2147483648.0});
+  EXPECT_EQ(ok.GetWhole<std::uint8_t>("label", "x.ply"), (std::vector<std::uint8_t>{0, 4, 255}));
+  EXPECT_EQ(ok.GetWhole<std::int32_t>("instance", "x.ply"),
+            (std::vector<std::int32_t>{-1, 2147483647, -2147483647 - 1}));
+  EXPECT_FALSE(IsWholeIn<std::uint8_t>(std::nan("")));
+  EXPECT_FALSE(IsWholeIn<std::int32_t>(std::numeric_limits<double>::infinity()));
+}
+
+TEST(Ply, AsciiValueMustFitItsType) {
+  // "300" in a uchar column was stored as 44.
+  const fs::path path = fs::temp_directory_path() / "mavis_ply_fit.ply";
+  WriteRaw(path, "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty uchar label\nend_header\n"
+                 "0 4\n1 300\n");
+  EXPECT_EQ(ErrorOf([&] { ReadPly(path); }),
+            path.string() + ": element 'vertex' row 1 property 'label': value 300 does not fit its type uchar");
+  WriteRaw(path, "ply\nformat ascii 1.0\nelement vertex 1\nproperty char c\nend_header\n-129\n");
+  EXPECT_THROW(ReadPly(path), InputError);
+  WriteRaw(path, "ply\nformat ascii 1.0\nelement vertex 1\nproperty uint c\nend_header\n4294967295\n");
+  EXPECT_EQ(ReadPly(path).Require("vertex").Get<double>("c"), std::vector<double>{4294967295.0});
 }
 
 TEST(Ply, AsciiNanParses) {

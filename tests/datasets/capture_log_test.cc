@@ -128,6 +128,41 @@ TEST(CaptureLog, WriterRejectsEscapingImagePath) {
   EXPECT_FALSE(fs::exists(dir.parent_path() / "outside.png"));
 }
 
+TEST(CaptureLog, WriterRejectsRepeatedTimestamps) {
+  const fs::path dir = TempDir("same_time");
+  CaptureLogWriter writer(dir);
+  CaptureFrame f;
+  f.id = 0;
+  f.timestamp = 2.5;
+  writer.AddFrame(f, cv::Mat(4, 4, CV_8UC1, cv::Scalar(0)));
+  f.id = 1;
+  f.world_from_cam.translation.x() = 1.0;
+  try {
+    writer.AddFrame(f, cv::Mat(4, 4, CV_8UC1, cv::Scalar(0)));
+    ADD_FAILURE() << "a second frame at 2.5 s was accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "capture log: frame 1 has timestamp 2.5, as frame 0 has; each frame needs its own time");
+  }
+}
+
+// Two frames on one pose (hand-edited frames.csv, or timestamps within the matching tolerance):
+// the second would silently take the first frame's pose.
+TEST(CaptureLog, EachPoseServesOneFrame) {
+  for (const char* time : {"100", "100.0000004"}) {
+    const fs::path dir = WriteSampleLog("shared_pose");
+    const std::string csv = ReadTextFile(dir / "frames.csv");
+    WriteFileAtomic(dir / "frames.csv",
+                    std::regex_replace(csv, std::regex("\n11,[^,]*,"), std::string("\n11,") + time + ","));
+    const std::string message = ErrorOf(dir);
+    EXPECT_TRUE(std::regex_search(message, std::regex(std::string("frames.csv:3: frame 11 at timestamp ") + time +
+                                                      " matches the pose at 100 in .*poses.tum, which frame 10 "
+                                                      "\\(line 2\\) already uses")))
+        << message;
+    fs::remove_all(dir);
+  }
+}
+
 struct Corruption {
   const char* name;
   const char* file;
@@ -158,6 +193,8 @@ INSTANTIATE_TEST_SUITE_P(
         Corruption{"bad_json", "capture.json", "{", "[", "capture.json: not valid JSON"},
         Corruption{"nan_pose", "poses.tum", " 1.5 ", " nan ", "poses.tum:2: field tz is nan, must be finite"},
         Corruption{"seven_fields", "poses.tum", " 1.5 ", " ", "poses.tum:2: expected 8 fields"},
+        Corruption{"repeated_pose_time", "poses.tum", "\n100.0666", "\n100 0 0 0 0 0 0 1\n100.0666",
+                   "poses.tum:3: timestamp 100 repeats the timestamp of line 2"},
         Corruption{"no_pose", "frames.csv", "11,100.0666", "11,200.0666", "frames.csv:3: frame 11 at timestamp 200.0666[0-9]* has no pose"},
         Corruption{"escape", "frames.csv", "frames/000011.png", "../000011.png",
                    "frames.csv:3: field 'image': path '../000011.png' escapes the dataset folder"},

@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/ply.h"
 
 namespace mavis {
 namespace {
@@ -115,6 +116,21 @@ TEST(Cloud, ReadsBinaryCompressed) {
   fs::remove(path);
 }
 
+// Found by tests/fuzz (point_cloud): WIDTH x HEIGHT overflowed (signed, undefined), and a
+// binary_compressed header's POINTS was allocated before the compressed sizes were looked at.
+TEST(Cloud, HugeCountsFailBeforeAllocating) {
+  const fs::path path = fs::path(testing::TempDir()) / "cloud_huge.pcd";
+  WriteFileAtomic(path, "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 4611686018427387904\nHEIGHT 4\nDATA ascii\n1 2 3\n");
+  EXPECT_NE(ErrorOf(path).find("too large"), std::string::npos) << ErrorOf(path);
+  std::string file = "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nPOINTS 1000000000\nDATA binary_compressed\n";
+  const std::uint32_t sizes[2] = {2, 12};
+  file.append(reinterpret_cast<const char*>(sizes), 8);
+  file += std::string("\x00\x01", 2);
+  WriteFileAtomic(path, file);
+  EXPECT_NE(ErrorOf(path).find("cannot hold them"), std::string::npos) << ErrorOf(path);
+  fs::remove(path);
+}
+
 TEST(Cloud, MalformedInputsGiveOneClearError) {
   const fs::path dir = fs::path(testing::TempDir()) / "cloud_bad";
   fs::create_directories(dir);
@@ -146,6 +162,51 @@ TEST(Cloud, MalformedInputsGiveOneClearError) {
   bad.label.pop_back();
   EXPECT_THROW(WriteCloud(dir / "bad.ply", bad), InputError);
   EXPECT_FALSE(fs::exists(dir / "bad.ply"));
+  fs::remove_all(dir);
+}
+
+// DESIGN.md: label is uint8, instance int32. A file may store them wider or as floats, but a value
+// that does not convert exactly (300 became 44 and vanished from the scores, 2.7 became 2) is refused.
+TEST(Cloud, LabelsAndInstancesMustBeWholeAndInRange) {
+  const fs::path dir = fs::path(testing::TempDir()) / "cloud_labels";
+  fs::create_directories(dir);
+  auto write_ply = [&](const std::string& name, auto label, auto instance) {
+    PlyData ply;
+    PlyElement& v = ply.Add("vertex");
+    v.Set<float>("x", {0.f, 1.f, 2.f});
+    v.Set<float>("y", {0.f, 0.f, 0.f});
+    v.Set<float>("z", {0.f, 0.f, 0.f});
+    v.Set("label", label);
+    v.Set("instance", instance);
+    WritePly(dir / name, ply);
+    return dir / name;
+  };
+  const fs::path wide =
+      write_ply("wide.ply", std::vector<std::uint16_t>{1, 300, 2}, std::vector<std::int32_t>{0, 1, 2});
+  EXPECT_EQ(ErrorOf(wide), wide.string() + ": element 'vertex' row 1 property 'label' (ushort): value 300 must be a "
+                                           "whole number in 0..255");
+  const fs::path frac = write_ply("frac.ply", std::vector<float>{1.f, 2.f, 2.7f}, std::vector<std::int32_t>{0, 1, 2});
+  EXPECT_EQ(ErrorOf(frac), frac.string() + ": element 'vertex' row 2 property 'label' (float): value 2.7 must be a "
+                                           "whole number in 0..255");
+  const fs::path inst = write_ply("inst.ply", std::vector<std::uint8_t>{1, 2, 3}, std::vector<float>{-1.f, 0.5f, 1.f});
+  EXPECT_NE(ErrorOf(inst).find("row 1 property 'instance' (float): value 0.5 must be a whole number"),
+            std::string::npos)
+      << ErrorOf(inst);
+  const fs::path ok = write_ply("ok.ply", std::vector<float>{0.f, 4.f, 255.f}, std::vector<double>{-1.0, 3.0, 7.0});
+  const LabelledCloud cloud = ReadCloud(ok);
+  EXPECT_EQ(cloud.label, (std::vector<std::uint8_t>{0, 4, 255}));
+  EXPECT_EQ(cloud.instance, (std::vector<std::int32_t>{-1, 3, 7}));
+
+  // PCD (PCL's PointXYZL stores label as U4).
+  WriteFileAtomic(dir / "wide.pcd", "FIELDS x y z label\nSIZE 4 4 4 4\nTYPE F F F U\nPOINTS 2\nDATA ascii\n"
+                                    "0 0 0 3\n1 0 0 300\n");
+  EXPECT_EQ(ErrorOf(dir / "wide.pcd"),
+            (dir / "wide.pcd").string() + ": point 1 field 'label' (U32): value 300 must be a whole number in 0..255");
+  WriteFileAtomic(dir / "frac.pcd", "FIELDS x y z instance\nSIZE 4 4 4 4\nTYPE F F F F\nPOINTS 1\nDATA ascii\n"
+                                    "0 0 0 2.5\n");
+  EXPECT_NE(ErrorOf(dir / "frac.pcd").find("point 0 field 'instance' (F32): value 2.5 must be a whole number"),
+            std::string::npos)
+      << ErrorOf(dir / "frac.pcd");
   fs::remove_all(dir);
 }
 

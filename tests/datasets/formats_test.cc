@@ -199,6 +199,83 @@ TEST(Formats, BadInputsWriteNothing) {
   EXPECT_TRUE(has(ImportError("tum", root / "img2", root / "out"), "--from 'tum': must be colmap, nerfstudio or images"));
 }
 
+TEST(Formats, RepeatedPoseTimestampIsRefused) {
+  // Before: the import wrote two frames at 100.5 s and the later one read back the earlier pose.
+  const fs::path root = FreshDir("same_time");
+  test::WriteImageDataset(root / "in");
+  std::string tum = Read(root / "in" / "poses.tum");
+  tum.replace(tum.find("\n101 "), 5, "\n100.5 ");
+  WriteFileAtomic(root / "in" / "poses.tum", tum);
+  const std::string message = ImportError("images", root / "in", root / "log");
+  EXPECT_NE(message.find("poses.tum:4: timestamp 100.5 repeats the timestamp of line 3"), std::string::npos)
+      << message;
+}
+
+// An image that is a symbolic link is followed: out of the dataset folder is an error (it was
+// copied into the log), inside it is fine, copied or hard-linked.
+class FormatsSymlinks : public testing::Test {
+ protected:
+  void SetUp() override {
+    root_ = FreshDir("symlinks");
+    WriteImage(root_ / "outside" / "secret.png", test::TestImage(7));
+  }
+  void ExpectEscape(const std::string& from, const fs::path& in) {
+    const std::string message = ImportError(from, in, root_ / "out");
+    EXPECT_NE(message.find("escapes the dataset folder"), std::string::npos) << message;
+    EXPECT_NE(message.find((root_ / "outside" / "secret.png").string()), std::string::npos) << message;
+  }
+  void LinkOut(const fs::path& image) {
+    fs::remove(image);
+    fs::create_symlink(root_ / "outside" / "secret.png", image);
+  }
+  fs::path root_;
+};
+
+TEST_F(FormatsSymlinks, OutsideTheFolderIsRefused) {
+  test::WriteImageDataset(root_ / "img");
+  LinkOut(root_ / "img" / "shot_1.png");
+  ExpectEscape("images", root_ / "img");
+
+  test::WriteColmapDataset(root_ / "colmap");
+  LinkOut(root_ / "colmap" / "images" / "img_1.png");
+  ExpectEscape("colmap", root_ / "colmap");
+
+  test::WriteNerfstudioDataset(root_ / "ns");
+  LinkOut(root_ / "ns" / "images" / "frame_1.png");
+  ExpectEscape("nerfstudio", root_ / "ns");
+  // Also when the ".png" is added to an extension-less file_path (Blender style).
+  std::string json = Read(root_ / "ns" / "transforms.json");
+  WriteFileAtomic(root_ / "ns" / "transforms.json",
+                  json.replace(json.find("images/frame_1.png"), 18, "images/frame_1"));
+  ExpectEscape("nerfstudio", root_ / "ns");
+
+  // A capture log whose frame is a link out cannot be read, so not exported either.
+  test::WriteColmapDataset(root_ / "colmap2");
+  Import("colmap", root_ / "colmap2", root_ / "log");
+  LinkOut(root_ / "log" / "frames" / "img_1.png");
+  ExportOptions o;
+  o.to = "nerfstudio";
+  EXPECT_THROW(ExportCaptureLog(root_ / "log", root_ / "exported", o), InputError);
+  EXPECT_FALSE(fs::exists(root_ / "exported"));
+}
+
+TEST_F(FormatsSymlinks, InsideTheFolderIsImported) {
+  test::WriteImageDataset(root_ / "img");
+  fs::create_directories(root_ / "img" / "pool");
+  fs::rename(root_ / "img" / "shot_1.png", root_ / "img" / "pool" / "shot_1.png");
+  fs::create_symlink("pool/shot_1.png", root_ / "img" / "shot_1.png");
+  for (bool link : {false, true}) {
+    const fs::path out = root_ / (link ? "log_linked" : "log_copied");
+    ImportOptions o;
+    o.link_images = link;
+    Import("images", root_ / "img", out, o);
+    const CaptureLog log = ReadCaptureLog(out);
+    ASSERT_EQ(log.frames.size(), 3u);
+    EXPECT_EQ(Read(FrameImagePath(out, log.frames[1])), Read(root_ / "img" / "pool" / "shot_1.png")) << out;
+    EXPECT_FALSE(fs::is_symlink(out / "frames" / "shot_1.png")) << out;
+  }
+}
+
 TEST(Formats, PoseConversionsAreExactAfterOneImport) {
   // The property byte-stable round trips rest on, over many random poses and scales.
   std::mt19937 rng(31);

@@ -61,6 +61,16 @@ TEST(Tum, MalformedLinesNameFileAndLine) {
   EXPECT_EQ(ErrorOf("1 2 x 4 0 0 0 1\n"), "poses.tum:1: field 3 'x' is not a number");
 }
 
+TEST(Tum, RepeatedTimestampNamesBothLines) {
+  // Frames are matched to poses by time: a second pose at 1.5 would hand its frame the first one.
+  EXPECT_EQ(ErrorOf("# t x y z qx qy qz qw\n1.5 0 0 0 0 0 0 1\n1.6 0 0 0 0 0 0 1\n\n1.5 9 9 9 0 0 0 1\n"),
+            "poses.tum:5: timestamp 1.5 repeats the timestamp of line 2; each pose needs its own time");
+  EXPECT_EQ(ErrorOf("0 0 0 0 0 0 0 1\n-0 1 1 1 0 0 0 1\n"),
+            "poses.tum:2: timestamp -0 repeats the timestamp of line 1; each pose needs its own time");
+  // Out of order is fine, only repeats are not.
+  EXPECT_EQ(ParseTum("2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n", "x.tum").size(), 2u);
+}
+
 TEST(Tum, MissingFileIsInputError) {
   EXPECT_THROW(ReadTum("/nonexistent/poses.tum"), InputError);
 }

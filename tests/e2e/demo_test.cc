@@ -29,18 +29,25 @@ TEST(Demo, SecondRunIsAllCached) {
   ASSERT_EQ(first.exit_code, 0) << first.err;
   EXPECT_NE(first.out.find("report: "), std::string::npos) << first.out;
   EXPECT_TRUE(fs::exists(work / "report"));
-  // The flown instance is scored inside its mask too (the simulator's instance images).
-  int masked = 0;
+  // The modelled column is scored, full frame and inside its mask (the simulator's instance
+  // images), against floors below the spread of this flight's runs (20.8-22.6 dB full frame,
+  // 27.2-31.0 dB masked, SSIM 0.69 at 2000 iterations, 320 x 240; README).
+  int models = 0;
   for (const auto& e : fs::recursive_directory_iterator(work / "splat"))
-    if (e.path().filename() == "metrics.json") {
+    if (e.path().filename() == "metrics.json" && fs::exists(e.path().parent_path() / "model.ply")) {
+      ++models;
       std::ifstream in(e.path());
-      const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-      masked += text.find("\"psnr_masked\"") != std::string::npos;
+      const nlohmann::json m = nlohmann::json::parse(in);
+      EXPECT_GE(m.at("psnr").get<double>(), 19.5) << m.dump();
+      EXPECT_GE(m.at("psnr_masked").get<double>(), 25.0) << m.dump();
+      EXPECT_GE(m.at("ssim").get<double>(), 0.6) << m.dump();
+      EXPECT_GE(m.at("test_views").get<int>(), 3);
     }
-  EXPECT_GE(masked, 1);
-  // The flight scanned every instance of the site without touching it (flight.json). Coverage is a
-  // regression guard below the 95 % goal: planned from the segmented instances, the north wall's
-  // strip behind its upper pipe run stays at 94 % (docs/flight.md).
+  EXPECT_EQ(models, 1);
+  // The flight scanned every instance of the site without touching it (flight.json), and saw at
+  // least 95 % of what a camera in the safe band can see of each (coverage_observable). Of the
+  // whole surface, columns reach 95 % too; walls are held to 94 %: planned from the segmented
+  // instances, the north wall's strip behind its upper pipe run stays at 94.3 % (docs/flight.md).
   int flights = 0;
   for (const auto& e : fs::recursive_directory_iterator(work / "fly"))
     if (e.path().filename() == "flight.json") {
@@ -51,7 +58,8 @@ TEST(Demo, SecondRunIsAllCached) {
       EXPECT_EQ(flight["instances"].size(), 10u);
       for (const auto& i : flight["instances"]) {
         EXPECT_TRUE(i["scanned"].get<bool>()) << i["id"];
-        EXPECT_GE(i["coverage"].get<double>(), 0.9) << i["id"];
+        EXPECT_GE(i["coverage_observable"].get<double>(), 0.95) << i["id"];
+        EXPECT_GE(i["coverage"].get<double>(), i["class"] == "column" ? 0.95 : 0.94) << i["id"];
       }
     }
   EXPECT_EQ(flights, 1);

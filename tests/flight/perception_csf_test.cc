@@ -1,4 +1,5 @@
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -151,6 +152,17 @@ TEST(Csf, EmptyAndBadOptions) {
   bad = CsfOptions{};
   bad.rigidness = 0;
   EXPECT_THROW(bad.Check(), InputError);
+  bad.rigidness = 4;  // documented as 1 (steep terrain) .. 3 (flat floors)
+  EXPECT_THROW(bad.Check(), InputError);
+  bad.rigidness = 3;
+  EXPECT_NO_THROW(bad.Check());
+  // Distances and rates must be finite, not just positive.
+  for (double CsfOptions::*field : {&CsfOptions::class_threshold, &CsfOptions::gravity, &CsfOptions::smoothing_height,
+                                    &CsfOptions::min_level_area, &CsfOptions::convergence}) {
+    bad = CsfOptions{};
+    bad.*field = std::numeric_limits<double>::infinity();
+    EXPECT_THROW(bad.Check(), InputError);
+  }
 }
 
 }  // namespace

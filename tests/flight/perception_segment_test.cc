@@ -1,7 +1,9 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <numbers>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -146,6 +148,34 @@ TEST(SegmentRobustness, NanPoints) {
   EXPECT_EQ(none.label, std::vector<std::uint8_t>(5, 0));
 }
 
+// A fuzzed binary PLY whose one coordinate had a bit flipped to ~1.5e5 m made segment run for
+// more than 5 minutes (the cloth spanned 150 km). The far point is left out, the rest segmented
+// as before.
+TEST(SegmentRobustness, OneCoordinateFlippedFarAwayIsLeftOut) {
+  const LabelledCloud hall = test::MakeHall(3);
+  const Segmentation clean = Segment(SegmentOptions{}, hall.points);
+  LabelledCloud flipped = hall;
+  const std::size_t k = hall.points.size() / 3;
+  flipped.points[k].x() = 1.5e5f;
+  const fs::path dir = fs::temp_directory_path() / "mavis_perception_far_point";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  WriteCloud(dir / "map.ply", flipped);
+  const nlohmann::json result = RunSegment(SegmentOptions{}, dir / "map.ply", nullptr, dir / "out");
+  EXPECT_EQ(result["far_points"], 1);
+  const LabelledCloud out = ReadCloud(dir / "out" / "segments.ply");
+  ASSERT_EQ(out.points.size(), hall.points.size());
+  EXPECT_EQ(out.label[k], 0);
+  EXPECT_EQ(out.instance[k], -1);
+  const nlohmann::json before = SegmentMetrics(clean.label, clean.instance, hall.label, hall.instance);
+  const nlohmann::json after = SegmentMetrics(out.label, out.instance, hall.label, hall.instance);
+  EXPECT_NEAR(after["ground"]["f1"].get<double>(), before["ground"]["f1"].get<double>(), 1e-3);
+  EXPECT_EQ(after["column"]["f1"], before["column"]["f1"]);
+  EXPECT_EQ(after["wall"]["f1"], before["wall"]["f1"]);
+  EXPECT_EQ(FarFromTheMap(hall.points), std::vector<std::uint8_t>(hall.points.size(), 0));  // nothing real is far
+  fs::remove_all(dir);
+}
+
 TEST(SegmentRobustness, TruncatedPlyIsAnInputError) {
   const fs::path dir = fs::temp_directory_path() / "mavis_perception_truncated";
   fs::create_directories(dir);
@@ -167,6 +197,48 @@ TEST(SegmentRobustness, BadOptions) {
   o = SegmentOptions{};
   o.wall_normal_angle_deg = 95;
   EXPECT_THROW(Segment(o, {}), InputError);
+  // `segment --rigidness 7` was accepted though rigidness is 1..3.
+  for (int rigidness : {0, 4, 7}) {
+    o = SegmentOptions{};
+    o.csf.rigidness = rigidness;
+    try {
+      o.Check();
+      ADD_FAILURE() << "rigidness " << rigidness << " accepted";
+    } catch (const InputError& e) {
+      EXPECT_EQ(std::string(e.what()), "csf.rigidness must be in [1, 3], got " + std::to_string(rigidness));
+    }
+  }
+  o = SegmentOptions{};
+  o.roof_band = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(o.Check(), InputError);
+  for (double SegmentOptions::*field : {&SegmentOptions::voxel_size, &SegmentOptions::wall_min_fill,
+                                        &SegmentOptions::column_min_height_ratio, &SegmentOptions::roof_band}) {
+    o = SegmentOptions{};
+    o.*field = std::nan("");
+    EXPECT_THROW(o.Check(), InputError);
+  }
+}
+
+// A --truth cloud whose label is stored wider and holds 300 used to vanish from the scores (as 44).
+TEST(SegmentRobustness, TruthLabelOutOfRangeIsAnInputError) {
+  const fs::path dir = fs::temp_directory_path() / "mavis_perception_truth_label";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir / "truth.ply") << "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
+                                      "property float z\nproperty ushort label\nend_header\n0 0 0 1\n1 0 0 300\n";
+  std::ofstream(dir / "map.ply") << "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
+                                    "property float z\nend_header\n0 0 0\n1 0 0\n";
+  const fs::path truth = dir / "truth.ply";
+  try {
+    RunSegment(SegmentOptions{}, dir / "map.ply", &truth, dir / "out");
+    ADD_FAILURE() << "label 300 accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("truth.ply: element 'vertex' row 1 property 'label' (ushort): value 300"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_FALSE(fs::exists(dir / "out" / "metrics.json"));
+  fs::remove_all(dir);
 }
 
 // The stage's files: segments.ply with every point, instances.json, metrics.json from --truth.

@@ -53,9 +53,33 @@ TEST(PlanStage, PlansEveryInstanceAndWritesPaths) {
   for (const auto& entry : j["order"]) {
     const std::vector<TimedPose> poses = ReadTum(out / entry["path"].get<std::string>());
     EXPECT_EQ(poses.size(), entry["waypoints"].get<std::size_t>());
-    // Timestamps advance at the scan speed.
-    EXPECT_NEAR(poses.back().timestamp * options.scan_speed, entry["scan_length"].get<double>(), 1e-6);
+    // Timestamps advance at the scan speed at least, slower where a turn takes longer.
+    for (std::size_t i = 1; i < poses.size(); ++i) EXPECT_GT(poses[i].timestamp, poses[i - 1].timestamp);
+    EXPECT_GE(poses.back().timestamp * options.scan_speed, entry["scan_length"].get<double>() - 1e-6);
   }
+  std::filesystem::remove_all(out);
+}
+
+// Two hidden views from one spot (turned +35° and −35°) once got one timestamp, which a TUM
+// reader refuses: the turn now takes yaw / yaw_rate.
+TEST(PlanStage, ATurnOnTheSpotTakesTime) {
+  MissionPlan plan;
+  InstancePlan p;
+  p.instance.id = 203;
+  ScanWaypoint a, b, c;
+  a.position = b.position = Eigen::Vector3d(1, 2, 1.5);
+  c.position = Eigen::Vector3d(2, 2, 1.5);
+  a.yaw = 0.6, b.yaw = -0.6, c.yaw = -0.6;
+  p.path.waypoints = {a, b, c};
+  plan.instances.push_back(p);
+  PlanOptions options;
+  const std::filesystem::path out = std::filesystem::temp_directory_path() / "mavis_plan_turn_test";
+  std::filesystem::remove_all(out);
+  WritePlan(plan, DefaultPlanCamera(), options, out);
+  const std::vector<TimedPose> poses = ReadTum(out / "paths" / "203.tum");
+  ASSERT_EQ(poses.size(), 3u);
+  EXPECT_NEAR(poses[1].timestamp, 1.2 / options.yaw_rate, 1e-9);
+  EXPECT_NEAR(poses[2].timestamp - poses[1].timestamp, 1.0 / options.scan_speed, 1e-9);
   std::filesystem::remove_all(out);
 }
 

@@ -1,4 +1,4 @@
-mavis_test(pipeline_engine_test SOURCES engine_test.cc config_test.cc batch_test.cc DEPS mavis_pipeline)
+mavis_test(pipeline_engine_test SOURCES engine_test.cc config_test.cc batch_test.cc code_identity_test.cc DEPS mavis_pipeline)
 # Its own main(): the binary doubles as the `mavis stage-run` the fake cluster calls.
 add_executable(pipeline_slurm_test slurm_test.cc)
 target_link_libraries(pipeline_slurm_test PRIVATE mavis_pipeline GTest::gtest)

@@ -70,6 +70,12 @@ TEST_F(BatchConfig, FlyExcludesTheScriptedOrbit) {
   EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"fly", nullptr}, {"orbit", {{"distance", 2.0}}}}, dir_); })
                 .find("not both"),
             std::string::npos);
+  // An empty or null `orbit:` beside `fly:` is still both (it used to fly and ignore the orbit).
+  EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"fly", {{"scan_speed", 0.4}}}, {"orbit", nlohmann::json::object()}}, dir_); })
+                .find("not both"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"fly", nullptr}, {"orbit", nullptr}}, dir_); }).find("not both"),
+            std::string::npos);
   EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"fly", nullptr}, {"capture", {{"fps", 2.0}}}}, dir_); })
                 .find("fly.capture"),
             std::string::npos);

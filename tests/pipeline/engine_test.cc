@@ -111,6 +111,102 @@ TEST_F(Engine, StatusReportsCachedStaleAndMissing) {
   EXPECT_EQ(WorkStatus(work_)[1].state, StageState::kMissing);
 }
 
+// Damage that keeps the size (a flipped byte) passes the size check and fails the content one.
+void FlipFirstByte(const fs::path& file) {
+  std::string bytes = ReadTextFile(file);
+  bytes[0] = static_cast<char>(bytes[0] ^ 1);
+  std::ofstream(file, std::ios::binary) << bytes;
+}
+
+TEST_F(Engine, TruncatedOutputIsDamagedInStatusAndRedoneByTheNextRun) {
+  g_stage_runs = 0;
+  const auto first = Run(Chain("xyz"));
+  fs::resize_file(first[0].dir / "out.txt", 1);
+  const auto status = WorkStatus(work_);
+  EXPECT_EQ(status[0].state, StageState::kDamaged);
+  EXPECT_NE(status[0].reason.find("out.txt has 1 bytes, the manifest records 3"), std::string::npos) << status[0].reason;
+  EXPECT_EQ(status[1].state, StageState::kCached);
+  const auto second = Run(Chain("xyz"));
+  EXPECT_FALSE(second[0].cached);
+  EXPECT_TRUE(second[1].cached);
+  EXPECT_EQ(ReadTextFile(second[0].dir / "out.txt"), "xyz");
+  EXPECT_EQ(g_stage_runs, 3);
+  EXPECT_EQ(WorkStatus(work_)[0].state, StageState::kCached);
+}
+
+TEST_F(Engine, ChangedBytesAreFoundByVerifyAndBeforeADependentRuns) {
+  g_stage_runs = 0;
+  const auto first = Run(Chain("abc"));
+  FlipFirstByte(first[0].dir / "out.txt");
+  EXPECT_EQ(WorkStatus(work_, Verify::kSize)[0].state, StageState::kCached);
+  const auto verified = WorkStatus(work_, Verify::kContent);
+  EXPECT_EQ(verified[0].state, StageState::kDamaged);
+  EXPECT_NE(verified[0].reason.find("differs from its recorded SHA-256"), std::string::npos);
+  // Nothing runs, nothing reads it: the size check is all a fully cached run pays for.
+  Run(Chain("abc"));
+  EXPECT_EQ(g_stage_runs, 2);
+  // b runs, so its input a is checked byte for byte first, found damaged and redone.
+  options_.force = {"b"};
+  const auto again = Run(Chain("abc"));
+  EXPECT_FALSE(again[0].cached);
+  EXPECT_EQ(g_stage_runs, 4);
+  EXPECT_EQ(ReadTextFile(again[1].dir / "out.txt"), "b+abc");
+}
+
+TEST_F(Engine, TruncatedManifestIsDamagedNotFatal) {
+  const auto first = Run(Chain("x"));
+  fs::resize_file(first[1].dir / "manifest.json", 40);
+  std::vector<StageStatus> status;
+  ASSERT_NO_THROW(status = WorkStatus(work_));
+  EXPECT_EQ(status[1].state, StageState::kDamaged);
+  EXPECT_EQ(status[1].reason, "manifest.json is not valid JSON");
+  const auto second = Run(Chain("x"));
+  EXPECT_TRUE(second[0].cached);
+  EXPECT_FALSE(second[1].cached);
+  EXPECT_EQ(WorkStatus(work_)[1].state, StageState::kCached);
+}
+
+TEST_F(Engine, CodeChangeMakesStaleTheStagesOfThatCodeAndDownstreamOnly) {
+  test::RegisterWriteStage("up", "up-v1");
+  test::RegisterWriteStage("down", "down-v1");
+  test::RegisterWriteStage("side", "side-v1");
+  const std::vector<StageSpec> specs = {{"a", "up", {{"text", "a"}}, {}, {}},
+                                        {"b", "down", {{"text", "b"}}, {{"in", "a"}}, {}},
+                                        {"c", "side", {{"text", "c"}}, {}, {}}};
+  g_stage_runs = 0;
+  Run(specs);
+  EXPECT_EQ(g_stage_runs, 3);
+
+  test::RegisterWriteStage("up", "up-v2");  // a rebuild with up's sources changed
+  auto status = WorkStatus(work_);
+  EXPECT_EQ(status[0].state, StageState::kStale);
+  EXPECT_EQ(status[0].reason, "code changed");
+  EXPECT_EQ(status[1].state, StageState::kStale);
+  EXPECT_EQ(status[1].reason, "an input's code changed");
+  EXPECT_EQ(status[2].state, StageState::kCached);
+
+  // On purpose: the old results of the same inputs are taken as they are.
+  options_.ignore_code_changes = true;
+  auto kept = Run(specs);
+  EXPECT_EQ(g_stage_runs, 3);
+  EXPECT_TRUE(kept[0].cached && kept[1].cached && kept[2].cached);
+
+  options_.ignore_code_changes = false;
+  auto redone = Run(specs);
+  EXPECT_FALSE(redone[0].cached);
+  EXPECT_FALSE(redone[1].cached);
+  EXPECT_TRUE(redone[2].cached);
+  EXPECT_EQ(g_stage_runs, 5);
+  EXPECT_EQ(redone[0].manifest["code"], "up-v2");
+  EXPECT_EQ(redone[0].manifest["input_key"], kept[0].manifest["input_key"]);
+
+  // Parameters changed: stale for its inputs, whatever the code.
+  auto changed = specs;
+  changed[2].params["text"] = "C";
+  std::ofstream(work_ / "run.json") << nlohmann::json{{"stages", {{"c", StageSpecToJson(changed[2])}}}}.dump();
+  EXPECT_EQ(WorkStatus(work_)[0].reason, "inputs changed");
+}
+
 TEST_F(Engine, ForceRedoesOneStage) {
   g_stage_runs = 0;
   Run(Chain("x"));
@@ -208,6 +304,16 @@ TEST_F(Engine, SecondRunOnTheSameWorkFolderIsRefused) {
   ::kill(child, SIGKILL);
   ::waitpid(child, nullptr, 0);
   WorkLock after(work_);  // the kernel released the dead holder's lock
+}
+
+TEST_F(Engine, ARunRejectedBeforeAnyWorkLeavesNothing) {
+  EXPECT_THROW(Run({{"a", "no-such-type", {}, {}, {}}}), InputError);
+  EXPECT_FALSE(fs::exists(work_));  // neither WORK/.lock nor the folder the lock made
+  fs::create_directories(work_);
+  WriteFileAtomic(work_ / "mine.txt", "the user's");
+  EXPECT_THROW(Run({{"a", "no-such-type", {}, {}, {}}}), InputError);
+  EXPECT_FALSE(fs::exists(work_ / ".lock"));
+  EXPECT_TRUE(fs::exists(work_ / "mine.txt"));
 }
 
 }  // namespace

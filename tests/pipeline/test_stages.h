@@ -3,6 +3,7 @@
 #pragma once
 
 #include <atomic>
+#include <string>
 
 #include "core/fs.h"
 #include "pipeline/stage.h"
@@ -11,15 +12,18 @@ namespace mavis::test {
 
 inline std::atomic<int> g_stage_runs{0};
 
-inline void RegisterWriteStage() {
-  RegisterStageType({"write", 1, [](const StageContext& ctx) {
+// `code` stands for the identity of the code behind `name`: re-registering with another one is
+// what a rebuild with changed sources does.
+inline void RegisterWriteStage(const std::string& name = "write", const std::string& code = "") {
+  RegisterStageType({name, 1, [](const StageContext& ctx) {
                        ++g_stage_runs;
                        std::string text = ctx.params.value("text", "");
                        for (const auto& [name, dir] : ctx.inputs) text.append("+").append(ReadTextFile(dir / "out.txt"));
                        for (const auto& [name, file] : ctx.files) text.append("+").append(ReadTextFile(file));
                        WriteFileAtomic(ctx.out_dir / "out.txt", text);
                        return nlohmann::json{{"length", text.size()}};
-                     }});
+                     },
+                     code});
 }
 
 }  // namespace mavis::test

@@ -13,6 +13,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/image.h"
+#include "quality/image_file.h"
 #include "quality/niqe.h"
 #include "quality/synthetic.h"
 
@@ -219,6 +220,50 @@ TEST_F(NiqeFiles, ModelRoundTripAndShapeErrors) {
   WriteFileAtomic(dir_ / "junk.yml", "this is: [not a model");
   EXPECT_THROW(LoadNiqeModel(dir_ / "junk.yml"), InputError);
   EXPECT_THROW(LoadNiqeModel(dir_ / "missing.yml"), InputError);
+}
+
+// Found by tests/fuzz (niqe_model): OpenCV allocated the rows x cols a file announced before
+// comparing them with its data, so a 100-byte model could ask for gigabytes.
+// Found by benchmarks/robustness/mutation_probe.py: a PNG whose IEND chunk had a bad CRC passed
+// the silent libpng check (it stops after the image data) and OpenCV's decoder then printed
+// "libpng error: IEND: CRC error". Every chunk's CRC is checked up to IEND now.
+TEST_F(NiqeFiles, DamagedPngTailIsOneCleanError) {
+  WriteImage(dir_ / "good.png", SyntheticTexture(128, 128, 7));
+  std::string bytes = ReadTextFile(dir_ / "good.png");
+  EXPECT_EQ(ReadImageChecked(dir_ / "good.png").rows, 128);
+  bytes.back() = static_cast<char>(bytes.back() ^ 1);  // IEND's CRC
+  WriteFileAtomic(dir_ / "tail.png", bytes);
+  try {
+    ReadImageChecked(dir_ / "tail.png");
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("IEND: CRC error"), std::string::npos) << e.what();
+  }
+  WriteFileAtomic(dir_ / "cut.png", bytes.substr(0, bytes.size() - 12));  // no IEND at all
+  EXPECT_THROW(ReadImageChecked(dir_ / "cut.png"), InputError);
+}
+
+TEST_F(NiqeFiles, LyingMatrixSizeFailsBeforeAllocating) {
+  const std::string lie = "%YAML:1.0\n---\nmu: !!opencv-matrix\n   rows: 1\n   cols: 200000000\n   dt: d\n   data: [ 1. ]\n";
+  try {
+    ParseNiqeModel(lie, "lie.yml");
+    FAIL() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("'mu' is 1x200000000, expected 1x36"), std::string::npos) << e.what();
+  }
+  const std::string nd = "%YAML:1.0\n---\nmu: !!opencv-nd-matrix\n   sizes: [ 40000, 40000 ]\n   dt: d\n   data: [ 1. ]\n";
+  EXPECT_THROW(ParseNiqeModel(nd, "nd.yml"), InputError);
+  // Found by tests/fuzz (niqe_model): a top level that is a sequence made OpenCV assert
+  // (cv::Exception, an internal error) on the lookup of 'mu'.
+  EXPECT_THROW(ParseNiqeModel("%YAML:1.0\n---\n- mu\n- cov\n", "seq.yml"), InputError);
+  // ... and an empty key made OpenCV's parser throw std::length_error.
+  EXPECT_THROW(ParseNiqeModel("%YAML:1.0\n---\nmu: !!opencv-matrix\n   rows: 1\n   : x\n", "key.yml"), InputError);
+  // Found by tests/fuzz (niqe_model): OpenCV's parser looped forever on these 19 bytes; the
+  // model is now read with yaml-cpp.
+  EXPECT_THROW(ParseNiqeModel("%YAML:1.\n L:1\n36\n-", "hang.yml"), InputError);
+  // Values are counted against rows x cols.
+  EXPECT_THROW(ParseNiqeModel("mu: !!opencv-matrix\n   rows: 1\n   cols: 36\n   dt: d\n   data: [ 1. ]\n", "short.yml"),
+               InputError);
 }
 
 TEST_F(NiqeFiles, BadImagesGiveClearErrors) {

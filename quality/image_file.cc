@@ -1,0 +1,152 @@
+#include "quality/image_file.h"
+
+#include <csetjmp>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include <jpeglib.h>
+#include <jerror.h>
+#include <png.h>
+#include <zlib.h>
+
+#include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "core/error.h"
+#include "core/fs.h"
+
+namespace mavis {
+namespace {
+
+bool StartsWith(const std::string& bytes, const char* magic, std::size_t n) {
+  return bytes.size() >= n && std::memcmp(bytes.data(), magic, n) == 0;
+}
+
+// Every chunk's length and CRC up to IEND: the simplified API below stops after the image
+// data, and OpenCV's decoder then prints "libpng error: IEND: CRC error" for a damaged tail.
+std::string PngChunkProblem(const std::string& bytes) {
+  std::size_t pos = 8;
+  while (true) {
+    if (bytes.size() - pos < 12) return "truncated before IEND";
+    const auto* p = reinterpret_cast<const unsigned char*>(bytes.data() + pos);
+    const std::uint32_t length = (std::uint32_t(p[0]) << 24) | (p[1] << 16) | (p[2] << 8) | p[3];
+    if (length > bytes.size() - pos - 12) return "a chunk runs past the end of the file";
+    const std::uint32_t stored = (std::uint32_t(p[8 + length]) << 24) | (p[9 + length] << 16) |
+                                 (p[10 + length] << 8) | p[11 + length];
+    const std::string type(bytes.data() + pos + 4, 4);
+    if (crc32(crc32(0, nullptr, 0), p + 4, length + 4) != stored) return type + ": CRC error";
+    if (type == "IEND") return {};
+    pos += 12 + std::size_t(length);
+  }
+}
+
+// Decodes all of a PNG with libpng's simplified API, whose handlers keep messages in the
+// png_image instead of printing them. Returns libpng's error, "" when the file decodes.
+std::string PngProblem(const std::string& bytes) {
+  if (std::string chunks = PngChunkProblem(bytes); !chunks.empty()) return chunks;
+  png_image image;
+  std::memset(&image, 0, sizeof(image));
+  image.version = PNG_IMAGE_VERSION;
+  if (!png_image_begin_read_from_memory(&image, bytes.data(), bytes.size())) {
+    const std::string message = image.message;
+    png_image_free(&image);
+    return message.empty() ? "unreadable PNG header" : message;
+  }
+  image.format &= ~PNG_FORMAT_FLAG_COLORMAP;  // palette images expand to their colours
+  // A header may claim any size: no buffer beyond what OpenCV would decode (CV_IO_MAX_IMAGE_PIXELS).
+  constexpr std::uint64_t kMaxPixels = std::uint64_t(1) << 30;
+  if (std::uint64_t(image.width) * image.height > kMaxPixels) {
+    png_image_free(&image);
+    return fmt::format("{}x{} pixels, more than {} are not decoded", image.width, image.height, kMaxPixels);
+  }
+  std::vector<unsigned char> pixels(PNG_IMAGE_SIZE(image));
+  if (!png_image_finish_read(&image, nullptr, pixels.data(), 0, nullptr) || PNG_IMAGE_FAILED(image)) {
+    const std::string message = image.message;
+    png_image_free(&image);
+    return message.empty() ? "corrupt PNG data" : message;
+  }
+  png_image_free(&image);
+  return {};
+}
+
+// libjpeg reports errors through error_exit (we jump out) and warnings through emit_message;
+// neither prints. The warnings that mean missing or patched-up pixel data count as errors.
+struct JpegErrors {
+  jpeg_error_mgr manager;
+  std::jmp_buf jump;
+  char message[JMSG_LENGTH_MAX] = {};
+};
+
+void JpegErrorExit(j_common_ptr cinfo) {
+  auto* errors = reinterpret_cast<JpegErrors*>(cinfo->err);
+  cinfo->err->format_message(cinfo, errors->message);
+  std::longjmp(errors->jump, 1);
+}
+
+void JpegEmitMessage(j_common_ptr cinfo, int level) {
+  if (level >= 0) return;  // trace messages
+  auto* errors = reinterpret_cast<JpegErrors*>(cinfo->err);
+  const int code = cinfo->err->msg_code;
+  const bool corrupt = code == JWRN_JPEG_EOF || code == JWRN_HIT_MARKER || code == JWRN_HUFF_BAD_CODE ||
+                       code == JWRN_ARITH_BAD_CODE || code == JWRN_MUST_RESYNC || code == JWRN_EXTRANEOUS_DATA ||
+                       code == JWRN_BOGUS_PROGRESSION || code == JWRN_TOO_MUCH_DATA;
+  if (corrupt && errors->message[0] == '\0') cinfo->err->format_message(cinfo, errors->message);
+  ++cinfo->err->num_warnings;
+}
+
+void JpegSilent(j_common_ptr) {}
+
+// Decodes all of a JPEG; returns libjpeg's error or first corrupt-data warning, "" when clean.
+std::string JpegProblem(const std::string& bytes) {
+  jpeg_decompress_struct cinfo;
+  JpegErrors errors;
+  cinfo.err = jpeg_std_error(&errors.manager);
+  errors.manager.error_exit = JpegErrorExit;
+  errors.manager.emit_message = JpegEmitMessage;
+  errors.manager.output_message = JpegSilent;
+  // No object with a destructor lives between setjmp and a longjmp: the row is libjpeg's.
+  if (setjmp(errors.jump) != 0) {
+    jpeg_destroy_decompress(&cinfo);
+    return errors.message[0] != '\0' ? errors.message : "corrupt JPEG";
+  }
+  jpeg_create_decompress(&cinfo);
+  jpeg_mem_src(&cinfo, reinterpret_cast<const unsigned char*>(bytes.data()), static_cast<unsigned long>(bytes.size()));
+  jpeg_read_header(&cinfo, TRUE);
+  jpeg_start_decompress(&cinfo);
+  JSAMPARRAY rows = (*cinfo.mem->alloc_sarray)(reinterpret_cast<j_common_ptr>(&cinfo), JPOOL_IMAGE,
+                                               cinfo.output_width * cinfo.output_components, 1);
+  while (cinfo.output_scanline < cinfo.output_height) jpeg_read_scanlines(&cinfo, rows, 1);
+  jpeg_finish_decompress(&cinfo);
+  jpeg_destroy_decompress(&cinfo);
+  return errors.message;
+}
+
+}  // namespace
+
+cv::Mat ReadImageChecked(const std::filesystem::path& path) {
+  MAVIS_CHECK_INPUT(std::filesystem::is_regular_file(path), "{}: no such image file", path.string());
+  const std::string bytes = ReadTextFile(path);
+  MAVIS_CHECK_INPUT(!bytes.empty(), "{}: empty file, not an image", path.string());
+  if (StartsWith(bytes, "\x89PNG\r\n\x1a\n", 8)) {
+    const std::string problem = PngProblem(bytes);
+    MAVIS_CHECK_INPUT(problem.empty(), "{}: corrupt PNG ({})", path.string(), problem);
+  } else if (StartsWith(bytes, "\xff\xd8\xff", 3)) {
+    const std::string problem = JpegProblem(bytes);
+    MAVIS_CHECK_INPUT(problem.empty(), "{}: corrupt JPEG ({})", path.string(), problem);
+  }
+  cv::Mat image;
+  try {
+    image = cv::imdecode(cv::_InputArray(reinterpret_cast<const uchar*>(bytes.data()), int(bytes.size())),
+                         cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception& e) {
+    // OpenCV asserts on what a header claims (too large) and on decoder failures: the file's fault.
+    ThrowInput("{}: cannot decode image (too large or corrupt): OpenCV: {}", path.string(), e.err);
+  }
+  MAVIS_CHECK_INPUT(!image.empty(), "{}: not a readable image (truncated or unsupported format)", path.string());
+  return image;
+}
+
+}  // namespace mavis

@@ -1,0 +1,82 @@
+#include "core/image.h"
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "core/fs.h"
+
+namespace mavis {
+namespace {
+namespace fs = std::filesystem;
+
+std::uint32_t Crc32(const std::string& bytes) {
+  std::uint32_t crc = 0xffffffffu;
+  for (unsigned char c : bytes) {
+    crc ^= c;
+    for (int k = 0; k < 8; ++k) crc = (crc >> 1) ^ (0xedb88320u & (0u - (crc & 1u)));
+  }
+  return ~crc;
+}
+
+std::string BigEndian(std::uint32_t v) {
+  return {static_cast<char>(v >> 24), static_cast<char>(v >> 16), static_cast<char>(v >> 8), static_cast<char>(v)};
+}
+
+// One PNG chunk: length, type, data, CRC of type and data.
+std::string Chunk(const std::string& type, const std::string& data) {
+  return BigEndian(static_cast<std::uint32_t>(data.size())) + type + data + BigEndian(Crc32(type + data));
+}
+
+// A well-formed PNG header claiming width x height RGB, with a token IDAT so libpng's header
+// read succeeds and the decoder gets to the size.
+std::string PngClaiming(std::uint32_t width, std::uint32_t height) {
+  const std::string ihdr = BigEndian(width) + BigEndian(height) + std::string("\x08\x02\x00\x00\x00", 5);
+  const std::string empty_zlib("\x78\x9c\x03\x00\x00\x00\x00\x01", 8);
+  return std::string("\x89PNG\r\n\x1a\n", 8) + Chunk("IHDR", ihdr) + Chunk("IDAT", empty_zlib) + Chunk("IEND", "");
+}
+
+std::string ErrorOf(const fs::path& path) {
+  try {
+    ReadImage(path);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Image, CrcMatchesPng) {
+  // The IEND chunk's CRC every PNG ends with.
+  EXPECT_EQ(Chunk("IEND", ""), std::string("\0\0\0\0IEND\xae\x42\x60\x82", 12));
+}
+
+TEST(Image, HeaderClaimingHugeSizeIsAnInputError) {
+  // OpenCV's pixel limit (CV_IO_MAX_IMAGE_PIXELS) threw cv::Exception: exit code 1, not 2.
+  const fs::path path = fs::path(testing::TempDir()) / "image_huge.png";
+  WriteFileAtomic(path, PngClaiming(100000, 100000));
+  const std::string message = ErrorOf(path);
+  EXPECT_EQ(message.rfind(path.string() + ": cannot decode image (too large or corrupt)", 0), 0u) << message;
+  EXPECT_EQ(message.find('\n'), std::string::npos) << message;
+  fs::remove(path);
+}
+
+TEST(Image, UndecodableFilesAreInputErrors) {
+  const fs::path dir = fs::path(testing::TempDir()) / "image_bad";
+  fs::create_directories(dir);
+  WriteFileAtomic(dir / "garbage.png", "not a png at all");
+  EXPECT_NE(ErrorOf(dir / "garbage.png").find("garbage.png: not a readable image"), std::string::npos);
+  // A plausible size but no pixel data.
+  WriteFileAtomic(dir / "empty.png", PngClaiming(8, 6));
+  EXPECT_NE(ErrorOf(dir / "empty.png").find("empty.png: "), std::string::npos) << ErrorOf(dir / "empty.png");
+  EXPECT_NE(ErrorOf(dir / "missing.png").find("missing.png: no such image file"), std::string::npos);
+  // And a real image still reads.
+  WriteImage(dir / "ok.png", cv::Mat(6, 8, CV_8UC3, cv::Scalar(1, 2, 3)));
+  EXPECT_EQ(ReadImage(dir / "ok.png").size(), cv::Size(8, 6));
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace mavis
