@@ -2,6 +2,7 @@
 #include <memory>
 
 #include "apps/command.h"
+#include "core/error.h"
 #include "datasets/import_export.h"
 
 namespace mavis {
@@ -9,7 +10,7 @@ namespace {
 
 struct ImportCommand {
   ImportOptions options;
-  std::string in, out, images, poses;
+  std::string in, out, images, poses, perturb;
 };
 
 struct ExportCommand {
@@ -29,10 +30,28 @@ void Setup(CLI::App& app) {
   imp->add_option("--frame-rate", in->options.frame_rate, "Hz; timestamps for sources without them")->capture_default_str();
   imp->add_flag("--link", in->options.link_images, "Hard-link images instead of copying them");
   imp->add_flag("--force", in->options.force, "Replace OUT if it exists");
+  imp->add_flag("--strict", in->options.strict, "A frame whose image is absent is an error (default: warn and leave it out)");
+  imp->add_flag("!--no-undistort", in->options.undistort,
+                "Keep the lens distortion in the camera (default: undistort the images once, PINHOLE, cropped)");
+  imp->add_option("--perturb", in->perturb,
+                  "Refine benchmarks: move each pose by METRES (or P% of the camera positions' radius) and turn it by "
+                  "DEGREES, e.g. 2%,1; the given poses become poses_gt.tum");
+  imp->add_option("--seed", in->options.seed, "Seed of --perturb")->capture_default_str();
   imp->callback([in] {
     in->options.in = in->in;
     in->options.images = in->images;
     in->options.poses = in->poses;
+    if (!in->perturb.empty()) {
+      std::string text = in->perturb;
+      const std::size_t percent = text.find('%');
+      if (percent != std::string::npos) text.erase(percent, 1);
+      const auto [amount, degrees] = ParseMetresDegrees(text, "import: --perturb");
+      MAVIS_CHECK_INPUT(percent == std::string::npos || percent < in->perturb.find(','),
+                        "import: --perturb: '%' belongs to the translation, e.g. 2%,1; got '{}'", in->perturb);
+      (percent != std::string::npos ? in->options.perturb_radius_fraction : in->options.perturb_m) =
+          percent != std::string::npos ? amount / 100.0 : amount;
+      in->options.perturb_deg = degrees;
+    }
     ImportCaptureLog(in->options, in->out);
   });
 

@@ -12,7 +12,6 @@
 #include "core/error.h"
 #include "core/image.h"
 #include "core/parallel.h"
-#include "quality/image_file.h"
 #include "quality/niqe.h"
 #include "quality/synthetic.h"
 #include "quality/triage.h"

@@ -1,2 +1,2 @@
 mavis_library(datasets
-  DEPS mavis_core opencv_imgproc)
+  DEPS mavis_core opencv_imgproc opencv_calib3d)

@@ -202,6 +202,10 @@ CaptureLog ReadCaptureLog(const fs::path& dir) {
   log.exposure = JsonNumber(meta, "exposure", where);
   MAVIS_CHECK_INPUT(log.exposure >= 0, "{}: key 'exposure' = {} must not be negative", where, log.exposure);
   log.source = JsonString(meta, "source", where);
+  if (meta.contains("import")) {
+    MAVIS_CHECK_INPUT(meta["import"].is_object(), "{}: key 'import' must be an object", where);
+    log.provenance = meta["import"];
+  }
   if (meta.contains("lidar")) {
     const json& lidar = meta["lidar"];
     MAVIS_CHECK_INPUT(lidar.is_array(), "{}: key 'lidar' must be an array of paths", where);
@@ -327,6 +331,7 @@ void CaptureLogWriter::Finish(CaptureLog metadata) {
                {"frame_rate", metadata.frame_rate},
                {"exposure", metadata.exposure}};
   if (!metadata.lidar.empty()) meta["lidar"] = metadata.lidar;
+  if (!metadata.provenance.empty()) meta["import"] = metadata.provenance;
   WriteFileAtomic(dir / "capture.json", meta.dump(2) + "\n");
 
   std::string csv = std::string(kFramesHeader) + "\n";

@@ -54,6 +54,9 @@ struct CaptureLog {
   std::vector<ImuSample> imu;
   std::vector<std::string> lidar;  // lidar/ frame files, relative paths, time-ordered
   std::vector<SparsePoint> sparse_points;  // sparse.ply, optional (imported models carry one)
+  // capture.json "import": how `mavis import` made the log (source format, frame order, the
+  // camera before undistortion, frames left out, pose perturbation); empty for other logs.
+  nlohmann::json provenance = nlohmann::json::object();
 };
 
 // Reads and validates a log folder; throws InputError naming the file, line and field

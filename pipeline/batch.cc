@@ -9,6 +9,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "datasets/json_fields.h"
+#include "datasets/point_cloud.h"
 #include "datasets/site.h"
 #include "flight/mission/plan_stage.h"
 
@@ -19,8 +20,11 @@ namespace fs = std::filesystem;
 // Top-level keys of a batch config; each stage key holds that stage's options.
 const std::set<std::string> kKeys = {"name", "site", "survey", "segment", "instances", "orbit",
                                      "capture", "plan", "fly", "log", "triage", "refine", "splat"};
-// Keys of `log`, the post-flight source: a capture log (e.g. from `mavis import`) and what to model in it.
-const std::set<std::string> kLogKeys = {"path", "instances", "map", "site"};
+// Keys of `log`, the post-flight source: a capture log (e.g. from `mavis import`) and what to
+// model in it: the instances of an instances.json, one box, the box of a cloud, or (none of
+// these) the whole scene.
+const std::set<std::string> kLogKeys = {"path", "instances", "box", "crop", "map", "site"};
+const std::set<std::string> kLogPathKeys = {"path", "instances", "crop", "map", "site"};
 // Keys of `instances`: which detected instances are modelled, and whether the flight scans only
 // those ("selected") or every instance of the plan ("all").
 const std::set<std::string> kInstanceKeys = {"classes", "max", "fly"};
@@ -55,6 +59,43 @@ std::vector<Selected> SelectLogInstances(const nlohmann::json& config, const fs:
     if (max > 0 && static_cast<int>(out.size()) >= max) break;
   }
   return out;
+}
+
+// One instance (id 0, class other) of an axis-aligned box, in the form the segment stage writes.
+nlohmann::json BoxInstance(const Eigen::Vector3d& min, const Eigen::Vector3d& max) {
+  const auto vec = [](const Eigen::Vector3d& v) { return nlohmann::json::array({v.x(), v.y(), v.z()}); };
+  return {{"id", 0},
+          {"class", "other"},
+          {"round", false},
+          {"centre", vec((min + max) / 2)},
+          {"normal", {0.0, 0.0, 1.0}},
+          {"yaw", 0.0},
+          {"size", vec(max - min)},
+          {"bbox_min", vec(min)},
+          {"bbox_max", vec(max)}};
+}
+
+// A post-flight batch without instances.json: the box given, the box of a cloud, or the whole
+// scene (a box the refine stage takes from its triangulated points: "extent": "scene").
+std::vector<Selected> LogBoxInstance(const nlohmann::json& log) {
+  if (log.contains("box")) {
+    const auto b = log["box"].get<std::vector<double>>();
+    return {{BoxInstance({b[0], b[1], b[2]}, {b[3], b[4], b[5]}), -1}};
+  }
+  if (log.contains("crop")) {
+    const std::string path = log["crop"].get<std::string>();
+    const LabelledCloud cloud = ReadCloud(path);
+    MAVIS_CHECK_INPUT(!cloud.points.empty(), "batch config: log.crop '{}' has no points", path);
+    Eigen::Vector3f min = cloud.points.front(), max = min;
+    for (const Eigen::Vector3f& p : cloud.points) {
+      min = min.cwiseMin(p);
+      max = max.cwiseMax(p);
+    }
+    return {{BoxInstance(min.cast<double>(), max.cast<double>()), -1}};
+  }
+  nlohmann::json scene = BoxInstance(Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero());
+  scene["extent"] = "scene";
+  return {{scene, -1}};
 }
 
 // Matches each detected instance to its site instance (MatchSiteInstance): the scripted orbit
@@ -120,13 +161,24 @@ nlohmann::json NormalizeBatchConfig(const nlohmann::json& config, const fs::path
     for (const auto& [key, value] : log.items()) {
       MAVIS_CHECK_INPUT(kLogKeys.count(key), "batch config: log: unknown key '{}' (known: {})", key,
                         Joined(kLogKeys));
-      MAVIS_CHECK_INPUT(value.is_string(), "batch config: log.{} must be a path, got {}", key, value.dump());
+      MAVIS_CHECK_INPUT(!kLogPathKeys.count(key) || value.is_string(), "batch config: log.{} must be a path, got {}",
+                        key, value.dump());
     }
-    for (const char* key : {"path", "instances"})
-      MAVIS_CHECK_INPUT(log.contains(key), "batch config: log.{} is required for a post-flight batch", key);
+    MAVIS_CHECK_INPUT(log.contains("path"), "batch config: log.path is required for a post-flight batch");
+    MAVIS_CHECK_INPUT(log.contains("instances") + log.contains("box") + log.contains("crop") <= 1,
+                      "batch config: log: give one of instances, box and crop (none: the whole scene)");
+    if (log.contains("box")) {
+      const nlohmann::json& b = log["box"];
+      bool ok = b.is_array() && b.size() == 6;
+      for (std::size_t i = 0; ok && i < 6; ++i) ok = b[i].is_number() && std::isfinite(b[i].get<double>());
+      for (std::size_t i = 0; ok && i < 3; ++i) ok = b[i].get<double>() < b[i + 3].get<double>();
+      MAVIS_CHECK_INPUT(ok, "batch config: log.box must be [xmin, ymin, zmin, xmax, ymax, zmax] with each min < max, got {}",
+                        b.dump());
+    }
     for (const char* key : {"site", "survey", "segment", "orbit", "capture", "plan", "fly"})
       MAVIS_CHECK_INPUT(out[key].empty(), "batch config: '{}' has no effect with 'log' (the flight is given)", key);
     for (auto& [key, value] : log.items()) {
+      if (!kLogPathKeys.count(key)) continue;
       fs::path p = value.get<std::string>();
       if (p.is_relative()) p = config_dir / p;
       MAVIS_CHECK_INPUT(fs::exists(p), "batch config: log.{} '{}' does not exist", key, p.string());
@@ -217,11 +269,15 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
   BatchResult result;
 
   if (!config["log"].empty()) {
-    // A post-flight batch: the flight happened, the instances are known.
-    selected = SelectLogInstances(config, config["log"]["instances"].get<std::string>());
-    MAVIS_CHECK_INPUT(!selected.empty(), "{}: no instance of the classes {} to model",
-                      config["log"]["instances"].get<std::string>(), config["instances"]["classes"].dump());
+    // A post-flight batch: the flight happened; what to model is given, or is the whole scene.
     const nlohmann::json& log = config["log"];
+    if (log.contains("instances")) {
+      selected = SelectLogInstances(config, log["instances"].get<std::string>());
+      MAVIS_CHECK_INPUT(!selected.empty(), "{}: no instance of the classes {} to model",
+                        log["instances"].get<std::string>(), config["instances"]["classes"].dump());
+    } else {
+      selected = LogBoxInstance(log);
+    }
     Inputs occluders;
     for (const char* key : {"map", "site"})
       if (log.contains(key)) occluders.files[key] = log[key].get<std::string>();

@@ -1,12 +1,7 @@
 # NIQE, sharpness and triage. The default NIQE model (models/mavis_default.yml, fitted by
 # scripts/fit-default-niqe-model) is compiled into the library as a string.
-# libpng and libjpeg (which OpenCV decodes with; Debian's libopencv-dev brings their -dev
-# packages) check scored images with error handlers that do not print: image_file.cc.
-find_package(PNG REQUIRED)
-find_package(JPEG REQUIRED)
-find_package(ZLIB REQUIRED)
 # NIQE models are OpenCV YAML, read with yaml-cpp (OpenCV's reader hangs on some corrupt files).
-mavis_library(quality DEPS mavis_datasets mavis_core opencv_imgproc PRIVATE_DEPS PNG::PNG JPEG::JPEG ZLIB::ZLIB yaml-cpp)
+mavis_library(quality DEPS mavis_datasets mavis_core opencv_imgproc PRIVATE_DEPS yaml-cpp)
 
 set(MAVIS_NIQE_DEFAULT_MODEL ${CMAKE_CURRENT_SOURCE_DIR}/models/mavis_default.yml)
 set(MAVIS_NIQE_DEFAULT_CC ${CMAKE_CURRENT_BINARY_DIR}/niqe_default_model.cc)

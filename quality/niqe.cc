@@ -20,7 +20,6 @@
 #include "core/fs.h"
 #include "core/image.h"
 #include "core/parallel.h"
-#include "quality/image_file.h"
 
 namespace mavis {
 

@@ -205,6 +205,10 @@ nlohmann::json TriageMetrics(const std::vector<FrameQuality>& results, const std
   m["kept"] = kept;
   m["dropped"] = static_cast<int>(results.size()) - kept;
   m["dropped_by_reason"] = by_reason;
+  // What relative sharpness compares a frame with: the `window` frames on each side in this
+  // order. RunTriage sorts by the log's timestamps; an imported dataset has them from its file
+  // names (datasets/import_export.h), so a folder not named in capture order compares unrelated views.
+  m["neighbours"] = {{"order", "timestamp"}, {"window", options.window}, {"reference_quantile", options.reference_quantile}};
   // Confusion counts of "dropped" against "blurred beyond the threshold".
   struct Counts {
     int frames = 0, tp = 0, fp = 0, fn = 0;
@@ -288,8 +292,10 @@ std::string Svg(const std::vector<FrameQuality>& r, const TriageOptions& options
     }
   }
   const double yb = top + 2 * panel + gap;
-  s += fmt::format("<text x=\"{}\" y=\"{}\">frame (flight order), {} frames; red: dropped ({} policy)</text>\n</svg>\n",
-                   left, yb + 5, n, options.policy);
+  s += fmt::format(
+      "<text x=\"{}\" y=\"{}\">frame in timestamp order (relative sharpness against the {} frames on each side), {} "
+      "frames; red: dropped ({} policy)</text>\n</svg>\n",
+      left, yb + 5, options.window, n, options.policy);
   return s;
 }
 

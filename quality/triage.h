@@ -69,11 +69,13 @@ struct FrameQuality {
 FrameMeasures MeasureFrame(const cv::Mat& image, const TriageOptions& options, const NiqeModel& model,
                            const std::string& where = "frame");
 
-// Decisions for frames in flight order (`ids` and `measures` in the same order).
+// Decisions for frames in capture order (`ids` and `measures` in the same order): relative
+// sharpness compares each frame with the `window` frames on each side in this order, so it
+// must be the order the frames were taken in (RunTriage sorts by timestamp).
 std::vector<FrameQuality> DecideTriage(const std::vector<int>& ids, const std::vector<FrameMeasures>& measures,
                                        const TriageOptions& options);
 
-// frames, kept, dropped by reason; with ground truth (finite blur_px, same order) also
+// frames, kept, dropped by reason, `neighbours` (the order and window relative sharpness assumed); with ground truth (finite blur_px, same order) also
 // precision and recall of "dropped" against blur_px > blur_threshold_px, over the frames outside
 // the ambiguous band (`ground_truth`) and over all frames (`ground_truth.strict`), plus what
 // happened to the frames inside the band (`ground_truth.ambiguous`).

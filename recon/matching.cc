@@ -11,6 +11,7 @@
 #include <opencv2/features2d.hpp>
 
 #include "core/error.h"
+#include "core/stats.h"
 
 namespace mavis {
 
@@ -20,7 +21,7 @@ void MatchingOptions::Check() const {
                     max_baseline);
   MAVIS_CHECK_INPUT(max_view_angle_deg > 0 && max_view_angle_deg <= 180,
                     "matching.max_view_angle_deg: {} is not in (0, 180]", max_view_angle_deg);
-  MAVIS_CHECK_INPUT(scene_depth > 0, "matching.scene_depth: {} must be positive", scene_depth);
+  MAVIS_CHECK_INPUT(scene_depth >= 0, "matching.scene_depth: {} must be positive (0: from the data)", scene_depth);
   MAVIS_CHECK_INPUT(min_overlap >= 0 && min_overlap <= 1, "matching.min_overlap: {} is not in [0, 1]", min_overlap);
   MAVIS_CHECK_INPUT(max_pairs_per_image > 0, "matching.max_pairs_per_image: {} must be positive",
                     max_pairs_per_image);
@@ -119,8 +120,63 @@ std::vector<std::vector<cv::DMatch>> NearestTwoL2(const cv::Mat& query, const cv
 
 }  // namespace
 
+SceneDepth EstimateSceneDepth(const Reconstruction& rec, const std::vector<Eigen::Vector3d>& points,
+                              double max_view_angle_deg) {
+  const int n = static_cast<int>(rec.images.size());
+  std::vector<double> per_frame;
+  SceneDepth out;
+  if (!points.empty()) {
+    // A few thousand points tell the depth as well as all of them.
+    const std::size_t step = std::max<std::size_t>(1, points.size() / 4000);
+    for (int i = 0; i < n; ++i) {
+      std::vector<double> depths;
+      for (std::size_t p = 0; p < points.size(); p += step) {
+        const Eigen::Vector3d x = rec.images[i].cam_from_world * points[p];
+        if (x.z() <= 0) continue;
+        const Eigen::Vector2d px = rec.camera.ImgFromCam(x);
+        if (px.x() >= 0 && px.y() >= 0 && px.x() < rec.camera.width && px.y() < rec.camera.height) depths.push_back(x.z());
+      }
+      if (depths.size() >= 10) per_frame.push_back(Quantile(depths, 0.5));
+    }
+    out.source = "sparse points";
+  }
+  if (per_frame.size() < 3) {
+    per_frame.clear();
+    const double min_cos = std::cos(max_view_angle_deg * M_PI / 180.0), max_cos = std::cos(5.0 * M_PI / 180.0);
+    std::vector<Eigen::Vector3d> centre(n), axis(n);
+    for (int i = 0; i < n; ++i) {
+      centre[i] = rec.Centre(i);
+      axis[i] = rec.images[i].cam_from_world.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+    }
+    std::vector<std::vector<double>> depths(n);
+    for (int i = 0; i < n; ++i) {
+      for (int j = i + 1; j < n; ++j) {
+        const double c = axis[i].dot(axis[j]);
+        if (c < min_cos || c > max_cos) continue;
+        // Closest points centre_i + s axis_i and centre_j + t axis_j of the two lines.
+        const Eigen::Vector3d w = centre[i] - centre[j];
+        const double d = axis[i].dot(w), e = axis[j].dot(w), den = 1 - c * c;
+        const double s = (c * e - d) / den, t = (e - c * d) / den;
+        if (s <= 0 || t <= 0) continue;
+        const double gap = (centre[i] + s * axis[i] - centre[j] - t * axis[j]).norm();
+        if (gap > 0.25 * std::min(s, t)) continue;
+        depths[i].push_back(s);
+        depths[j].push_back(t);
+      }
+    }
+    for (int i = 0; i < n; ++i)
+      if (depths[i].size() >= 2) per_frame.push_back(Quantile(depths[i], 0.5));
+    out.source = "optical axes";
+  }
+  if (per_frame.size() < 3) return {};
+  out.depth = Quantile(per_frame, 0.5);
+  out.frames = static_cast<int>(per_frame.size());
+  return out;
+}
+
 std::vector<std::pair<int, int>> SelectPairs(const MatchingOptions& o, const Reconstruction& rec) {
   o.Check();
+  MAVIS_CHECK_INPUT(o.scene_depth > 0, "SelectPairs: matching.scene_depth must be resolved (> 0), got {}", o.scene_depth);
   const int n = static_cast<int>(rec.images.size());
   std::vector<std::vector<Eigen::Vector3d>> samples(n);
   std::vector<Eigen::Vector3d> centre(n), axis(n);
@@ -172,6 +228,7 @@ double SampsonDistance(const Eigen::Matrix3d& e, const Eigen::Vector2d& x1, cons
 
 PairTolerance PairToleranceFromPriors(const MatchingOptions& o, const Camera& camera, double prior_position_sigma,
                                       double prior_rotation_sigma_deg) {
+  MAVIS_CHECK_INPUT(o.scene_depth > 0, "PairToleranceFromPriors: matching.scene_depth must be resolved (> 0)");
   const double f = std::max(camera.fx(), camera.fy());
   // Two independent frame errors add up (√2); a rotation error moves rays by its angle, a
   // position error by itself over the depth.

@@ -17,7 +17,9 @@ struct MatchingOptions {
   double min_baseline = 0.02;        // m; closer pairs add no parallax
   double max_baseline = 4.0;         // m
   double max_view_angle_deg = 70.0;  // between optical axes
-  double scene_depth = 2.5;          // m, typical distance to the structure; frusta are sampled around it
+  // m, typical distance to the structure; frusta are sampled around it. 0: estimated from the
+  // data (EstimateSceneDepth), falling back to kDefaultSceneDepth.
+  double scene_depth = 0.0;
   double min_overlap = 0.25;         // fraction of one frustum's samples the other sees (both ways)
   int max_pairs_per_image = 24;      // best-overlapping partners kept per image
   double ratio = 0.8;                // Lowe's ratio test
@@ -30,7 +32,22 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MatchingOptions, min_baseline, m
                                                 scene_depth, min_overlap, max_pairs_per_image, ratio, epipolar_sigmas,
                                                 ransac_threshold_px, min_matches)
 
-// Pairs (i < j) of images worth matching, judged from cam_from_world.
+inline constexpr double kDefaultSceneDepth = 2.5;  // m: what the defaults of metre-valued options assume
+
+struct SceneDepth {
+  double depth = kDefaultSceneDepth;
+  std::string source = "default";  // "sparse points", "optical axes" or "default"
+  int frames = 0;                  // frames that gave an estimate
+};
+// The typical distance from the cameras to what they look at, from the priors: the median over
+// frames of the median depth of the sparse `points` in view (an imported model's); without
+// points, of where the frame's optical axis passes closest to those of frames looking at the
+// same thing (axes 5°..max_view_angle_deg apart, meeting ahead of both within a quarter of the
+// distance). Neither (e.g. parallel axes along a wall) with fewer than 3 frames: the default.
+SceneDepth EstimateSceneDepth(const Reconstruction& reconstruction, const std::vector<Eigen::Vector3d>& points,
+                              double max_view_angle_deg);
+
+// Pairs (i < j) of images worth matching, judged from cam_from_world (scene_depth > 0).
 std::vector<std::pair<int, int>> SelectPairs(const MatchingOptions& options, const Reconstruction& reconstruction);
 
 // Sampson distance (normalised image plane) of x2ᵀ E x1 for normalised rays x1, x2.

@@ -8,6 +8,7 @@
 #include <set>
 #include <sstream>
 
+#include <Eigen/Geometry>
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
@@ -17,6 +18,7 @@
 #include "core/log.h"
 #include "core/parallel.h"
 #include "core/ply.h"
+#include "core/stats.h"
 #include "datasets/capture_log.h"
 #include "datasets/colmap.h"
 #include "datasets/point_cloud.h"
@@ -33,6 +35,8 @@ void RefineOptions::Check() const {
   refinement.Check();
   views.Check();
   MAVIS_CHECK_INPUT(map_point_radius > 0, "refine.map_point_radius: {} must be positive", map_point_radius);
+  MAVIS_CHECK_INPUT(units == "auto" || units == "metres" || units == "scene",
+                    "refine.units: '{}' must be auto, metres or scene", units);
   MAVIS_CHECK_INPUT(site.empty() || fs::is_directory(site), "refine.site: '{}' is not a folder", site.string());
   MAVIS_CHECK_INPUT(map.empty() || fs::is_regular_file(map), "refine.map: '{}' is not a file", map.string());
 }
@@ -64,15 +68,38 @@ std::set<int> ReadKeepList(const fs::path& path) {
   return ids;
 }
 
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * v.size()))];
+nlohmann::json ErrorStats(const std::vector<double>& metres, const std::vector<double>& degrees) {
+  return {{"median_m", Quantile(metres, 0.5)}, {"p95_m", Quantile(metres, 0.95)},
+          {"median_deg", Quantile(degrees, 0.5)}, {"p95_deg", Quantile(degrees, 0.95)}};
 }
 
-nlohmann::json ErrorStats(const std::vector<double>& metres, const std::vector<double>& degrees) {
-  return {{"median_m", Percentile(metres, 0.5)}, {"p95_m", Percentile(metres, 0.95)},
-          {"median_deg", Percentile(degrees, 0.5)}, {"p95_deg", Percentile(degrees, 0.95)}};
+// Errors after the similarity (Umeyama) that best maps the refined camera centres onto the true
+// ones. Bundle adjustment fixes its gauge only through the priors: with perturbed priors the
+// whole solution may sit slightly turned, shifted and scaled, which says nothing of its shape.
+nlohmann::json AlignedErrors(const Reconstruction& rec, const std::vector<CaptureFrame>& frames) {
+  std::vector<int> with_gt;
+  for (std::size_t i = 0; i < frames.size(); ++i)
+    if (frames[i].world_from_cam_gt) with_gt.push_back(static_cast<int>(i));
+  Eigen::Matrix3Xd refined(3, with_gt.size()), truth(3, with_gt.size());
+  for (std::size_t k = 0; k < with_gt.size(); ++k) {
+    refined.col(k) = rec.images[with_gt[k]].cam_from_world.Inverse().translation;
+    truth.col(k) = frames[with_gt[k]].world_from_cam_gt->translation;
+  }
+  const Eigen::Matrix4d sim = Eigen::umeyama(refined, truth, true);
+  const double scale = sim.topLeftCorner<3, 3>().colwise().norm().mean();
+  const Eigen::Quaterniond turn(Eigen::Matrix3d(sim.topLeftCorner<3, 3>() / scale));
+  std::vector<double> metres, degrees;
+  for (std::size_t k = 0; k < with_gt.size(); ++k) {
+    const Rigid3d world_from_cam = rec.images[with_gt[k]].cam_from_world.Inverse();
+    const Rigid3d& gt = *frames[with_gt[k]].world_from_cam_gt;
+    const Eigen::Vector3d centre = scale * (turn * world_from_cam.translation) + sim.topRightCorner<3, 1>();
+    metres.push_back((centre - gt.translation).norm());
+    degrees.push_back(RotationAngleDeg(turn * world_from_cam.rotation, gt.rotation));
+  }
+  nlohmann::json out = ErrorStats(metres, degrees);
+  out["alignment"] = {{"scale", scale}, {"rotation_deg", RotationAngleDeg(turn, Eigen::Quaterniond::Identity())},
+                      {"translation_m", sim.topRightCorner<3, 1>().norm()}};
+  return out;
 }
 
 // Mean colour of world points over the images that see them; `views[p]` lists image indices.
@@ -142,6 +169,59 @@ nlohmann::json PoseJson(const Rigid3d& world_from_cam) {
   return {t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w()};
 }
 
+// The whole scene as one instance: the box of the triangulated points between their 1st and
+// 99th percentiles on each axis (a few stray far points would otherwise set it), grown by 5 %.
+void SetSceneExtent(const std::vector<Eigen::Vector3d>& points, const Reconstruction& rec, SiteInstance* instance) {
+  MAVIS_CHECK_INPUT(!points.empty(), "refine: the whole scene was asked for, but no point was triangulated");
+  Eigen::Vector3d min, max;
+  for (int axis = 0; axis < 3; ++axis) {
+    std::vector<double> v;
+    for (const Eigen::Vector3d& p : points) v.push_back(p[axis]);
+    min[axis] = Quantile(v, 0.01);
+    max[axis] = Quantile(v, 0.99);
+  }
+  const Eigen::Vector3d grow = 0.05 * (max - min);
+  instance->bbox_min = min - grow;
+  instance->bbox_max = max + grow;
+  instance->centre = (instance->bbox_min + instance->bbox_max) / 2;
+  instance->size = instance->bbox_max - instance->bbox_min;
+  spdlog::info("refine: the whole scene: box ({:.3g}, {:.3g}, {:.3g}) .. ({:.3g}, {:.3g}, {:.3g}) from {} points, seen "
+               "by {} frames",
+               instance->bbox_min.x(), instance->bbox_min.y(), instance->bbox_min.z(), instance->bbox_max.x(),
+               instance->bbox_max.y(), instance->bbox_max.z(), points.size(), rec.images.size());
+}
+
+// The options with the scene depth resolved and, in scene units, every length scaled by
+// depth / kDefaultSceneDepth. Says what it chose in `metrics`.
+RefineOptions ResolveScale(const RefineOptions& given, const Reconstruction& rec, const CaptureLog& log,
+                           nlohmann::json* metrics) {
+  RefineOptions o = given;
+  std::vector<Eigen::Vector3d> points;
+  for (const SparsePoint& p : log.sparse_points) points.push_back(p.xyz);
+  SceneDepth depth{o.matching.scene_depth, "given", 0};
+  if (o.matching.scene_depth == 0) depth = EstimateSceneDepth(rec, points, o.matching.max_view_angle_deg);
+  const bool unitless = log.source == "import:colmap" || log.source == "import:nerfstudio";
+  const bool scene_units = o.units == "scene" || (o.units == "auto" && unitless);
+  const double factor = scene_units ? depth.depth / kDefaultSceneDepth : 1.0;
+  o.matching.scene_depth = depth.depth;
+  o.matching.min_baseline *= factor;
+  o.matching.max_baseline *= factor;
+  o.refinement.min_depth *= factor;
+  o.refinement.bundle_adjustment.prior_position_sigma *= factor;
+  o.map_point_radius *= factor;
+  o.views.occlusion_margin *= factor;
+  o.views.point_margin *= factor;
+  (*metrics)["scene"] = {{"depth", depth.depth}, {"depth_from", depth.source}, {"depth_frames", depth.frames},
+                         {"units", scene_units ? "scene" : "metres"}, {"length_factor", factor}};
+  if (depth.source == "default")
+    spdlog::warn("refine: could not estimate the scene depth (no sparse points, no converging optical axes); "
+                 "assuming {} (set matching.scene_depth)", kDefaultSceneDepth);
+  spdlog::info("refine: scene depth {:.3g} ({}{}){}", depth.depth, depth.source,
+               depth.frames ? fmt::format(", {} frames", depth.frames) : "",
+               scene_units ? fmt::format("; lengths in scene units, x{:.3g}", factor) : "");
+  return o;
+}
+
 ColmapModel ToColmap(const Reconstruction& rec) {
   ColmapModel model;
   model.cameras.push_back({1, rec.camera});
@@ -176,9 +256,9 @@ ColmapModel ToColmap(const Reconstruction& rec) {
 
 }  // namespace
 
-nlohmann::json RunRefine(const RefineOptions& options, const fs::path& log_dir, const fs::path* keep_list,
+nlohmann::json RunRefine(const RefineOptions& given, const fs::path& log_dir, const fs::path* keep_list,
                          const fs::path* instances_json, const fs::path& out_dir) {
-  options.Check();
+  given.Check();
   const auto start = std::chrono::steady_clock::now();
   nlohmann::json timings;
   const CaptureLog log = ReadCaptureLog(log_dir);
@@ -199,6 +279,7 @@ nlohmann::json RunRefine(const RefineOptions& options, const fs::path& log_dir, 
     frames = log.frames;
   }
   std::vector<SiteInstance> instances;
+  std::vector<bool> scene_extent;  // "extent": "scene": the box is what the triangulated points span
   if (instances_json) {
     const nlohmann::json doc = nlohmann::json::parse(ReadTextFile(*instances_json), nullptr, false);
     MAVIS_CHECK_INPUT(doc.is_object() && doc.contains("instances") && doc["instances"].is_array(),
@@ -206,6 +287,7 @@ nlohmann::json RunRefine(const RefineOptions& options, const fs::path& log_dir, 
     const nlohmann::json& list = doc["instances"];
     for (std::size_t i = 0; i < list.size(); ++i) {
       instances.push_back(InstanceFromJson(list[i], fmt::format("{}: instances[{}]", instances_json->string(), i)));
+      scene_extent.push_back(list[i].is_object() && list[i].value("extent", "") == "scene");
     }
   }
 
@@ -221,6 +303,9 @@ nlohmann::json RunRefine(const RefineOptions& options, const fs::path& log_dir, 
     im.cam_from_world = im.prior_cam_from_world;
     rec.images.push_back(std::move(im));
   }
+
+  nlohmann::json scale;
+  const RefineOptions options = ResolveScale(given, rec, log, &scale);
 
   // Features.
   auto t0 = std::chrono::steady_clock::now();
@@ -336,11 +421,15 @@ nlohmann::json RunRefine(const RefineOptions& options, const fs::path& log_dir, 
     std::unique_ptr<Occluder> occluder;
     if (!options.site.empty()) occluder = Occluder::FromMesh(ReadSite(options.site).mesh);
     else if (!map_points.empty()) occluder = Occluder::FromPoints(map_points, static_cast<float>(options.map_point_radius));
-    else spdlog::warn("refine: neither --site nor --map given; view sets use the frustum test only");
+    else if (std::find(scene_extent.begin(), scene_extent.end(), false) != scene_extent.end())
+      spdlog::warn("refine: neither --site nor --map given; view sets use the frustum test only");
     fs::create_directories(out / "views");
     fs::create_directories(out / "points");
-    for (const SiteInstance& instance : instances) {
-      const InstanceViews views = SelectInstanceViews(options.views, rec, instance, occluder.get());
+    for (std::size_t k = 0; k < instances.size(); ++k) {
+      if (scene_extent[k]) SetSceneExtent(sparse, rec, &instances[k]);
+      const SiteInstance& instance = instances[k];
+      const InstanceViews views = scene_extent[k] ? SceneViews(options.views, rec, instance.id)
+                                                  : SelectInstanceViews(options.views, rec, instance, occluder.get());
       const std::vector<Eigen::Vector3d> pts = InstancePoints(options.views, rec, map_points, instance);
       std::vector<std::vector<int>> pts_views(pts.size());
       for (std::size_t p = 0; p < pts.size(); ++p) {
@@ -370,7 +459,10 @@ nlohmann::json RunRefine(const RefineOptions& options, const fs::path& log_dir, 
           {"test", list(views.test)}};
       WriteFileAtomic(out / "views" / fmt::format("{}.json", instance.id), view_doc.dump(2) + "\n");
       instance_metrics.push_back({{"instance", instance.id}, {"train", views.train.size()},
-                                  {"test", views.test.size()}, {"points", pts.size()}});
+                                  {"test", views.test.size()}, {"points", pts.size()},
+                                  {"bbox_min", {instance.bbox_min.x(), instance.bbox_min.y(), instance.bbox_min.z()}},
+                                  {"bbox_max", {instance.bbox_max.x(), instance.bbox_max.y(), instance.bbox_max.z()}}});
+      if (scene_extent[k]) instance_metrics.back()["extent"] = "scene";
       if (views.train.empty()) spdlog::warn("refine: no frame sees instance {}", instance.id);
     }
   }
@@ -380,6 +472,7 @@ nlohmann::json RunRefine(const RefineOptions& options, const fs::path& log_dir, 
       {"frames", log.frames.size()},
       {"kept_by_triage", frames.size()},
       {"dropped_by_triage", dropped_by_triage},
+      {"scene", scale["scene"]},
       {"candidate_pairs", pairs.size()},
       {"verified_pairs", verified_pairs},
       {"prior_conflict_pairs", prior_conflicts},
@@ -401,7 +494,10 @@ nlohmann::json RunRefine(const RefineOptions& options, const fs::path& log_dir, 
     rm.push_back((refined.translation - gt.translation).norm());
     rd.push_back(RotationAngleDeg(refined.rotation, gt.rotation));
   }
-  if (!pm.empty()) metrics["accuracy"] = {{"prior", ErrorStats(pm, pd)}, {"refined", ErrorStats(rm, rd)}};
+  if (!pm.empty()) {
+    metrics["accuracy"] = {{"prior", ErrorStats(pm, pd)}, {"refined", ErrorStats(rm, rd)}};
+    if (pm.size() >= 3) metrics["accuracy"]["refined_aligned"] = AlignedErrors(rec, frames);
+  }
   timings["outputs"] = Seconds(t0);
   timings["total"] = Seconds(start);
   metrics["seconds"] = timings;

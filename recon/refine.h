@@ -21,10 +21,15 @@ struct RefineOptions {
   std::filesystem::path site;    // site folder: its mesh is the occluder for view sets (optional)
   std::filesystem::path map;     // prior map (map.ply): occluder without a site, init points (optional)
   double map_point_radius = 0.05;  // m, radius of a map point as an occluder
+  // What the metre-valued options (baselines, min_depth, prior_position_sigma, margins, radii)
+  // are in. "metres"; "scene": units of the estimated scene depth / 2.5 m, so the defaults
+  // mean the same share of the scene at any scale; "auto": "scene" for COLMAP and nerfstudio
+  // imports (their unit is whatever the reconstruction chose), "metres" for other logs.
+  std::string units = "auto";
   void Check() const;  // throws InputError naming the field
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(RefineOptions, features, matching, refinement, views, site, map,
-                                                map_point_radius)
+                                                map_point_radius, units)
 
 // Outputs in out_dir (written to a staging folder, renamed when complete): poses.tum
 // (world_from_cam of every kept frame, refined or its prior), sparse/{cameras,images,points3D}.txt,

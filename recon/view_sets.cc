@@ -121,6 +121,15 @@ std::vector<Eigen::Vector3d> BoxSurfaceSamples(const Eigen::Vector3d& lo, const 
   return out;
 }
 
+// Every test_every-th frame that sees the instance enough is held out, the others train.
+void SplitViews(const ViewSetOptions& o, InstanceViews* views) {
+  int k = 0;
+  for (std::size_t i = 0; i < views->visible_fraction.size(); ++i) {
+    if (views->visible_fraction[i] < o.min_visible_fraction) continue;
+    (k++ % o.test_every == o.test_every - 1 ? views->test : views->train).push_back(static_cast<int>(i));
+  }
+}
+
 }  // namespace
 
 InstanceViews SelectInstanceViews(const ViewSetOptions& o, const Reconstruction& rec, const SiteInstance& instance,
@@ -154,11 +163,16 @@ InstanceViews SelectInstanceViews(const ViewSetOptions& o, const Reconstruction&
       views.visible_fraction[i] = static_cast<double>(seen) / static_cast<double>(samples.size());
     }
   }, 4);
-  int k = 0;
-  for (std::size_t i = 0; i < rec.images.size(); ++i) {
-    if (views.visible_fraction[i] < o.min_visible_fraction) continue;
-    (k++ % o.test_every == o.test_every - 1 ? views.test : views.train).push_back(static_cast<int>(i));
-  }
+  SplitViews(o, &views);
+  return views;
+}
+
+InstanceViews SceneViews(const ViewSetOptions& o, const Reconstruction& rec, int instance) {
+  o.Check();
+  InstanceViews views;
+  views.instance = instance;
+  views.visible_fraction.assign(rec.images.size(), 1.0);
+  SplitViews(o, &views);
   return views;
 }
 

@@ -55,6 +55,9 @@ struct InstanceViews {
 InstanceViews SelectInstanceViews(const ViewSetOptions& options, const Reconstruction& reconstruction,
                                   const SiteInstance& instance, const Occluder* occluder);
 
+// The whole scene as the instance (a post-flight batch without instances): every frame sees it.
+InstanceViews SceneViews(const ViewSetOptions& options, const Reconstruction& reconstruction, int instance);
+
 // Triangulated points and map points within the instance's box (plus margin); colours are
 // filled later from the images.
 std::vector<Eigen::Vector3d> InstancePoints(const ViewSetOptions& options, const Reconstruction& reconstruction,

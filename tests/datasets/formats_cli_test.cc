@@ -7,8 +7,10 @@
 #include <filesystem>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
 
 #include "core/fs.h"
+#include "core/image.h"
 #include "tests/datasets/formats_test_data.h"
 
 namespace mavis {
@@ -115,6 +117,51 @@ TEST_F(FormatsCli, MalformedInputsExitTwoWithOneLineAndWriteNothing) {
   const CliResult run = Mavis("import --from blender --in x --out '" + (root_ / "out8").string() + "'", root_);
   EXPECT_EQ(run.exit_code, 2);
   EXPECT_FALSE(fs::exists(root_ / "out8"));
+}
+
+// The real-photo cases of issue 14, through the command a user runs.
+TEST_F(FormatsCli, BadPhotoDatasetsExitTwoWithOneLineAndWriteNothing) {
+  const auto dataset = [&](const std::string& name) {
+    test::WriteNerfstudioDataset(root_ / name);
+    return "import --from nerfstudio --in '" + (root_ / name).string() + "'";
+  };
+  // A frame whose image is absent: a warning naming it without --strict, an error with it.
+  std::string args = dataset("absent");
+  fs::remove(root_ / "absent" / "images" / "frame_1.png");
+  ExpectBadInput(args + " --strict", root_ / "out1", "1 of 3 frames have no image file: images/frame_1.png");
+  CliResult run = Mavis(args + " --out '" + (root_ / "partial").string() + "'", root_);
+  EXPECT_EQ(run.exit_code, 0) << run.err;
+  EXPECT_NE(run.err.find("left out: images/frame_1.png"), std::string::npos) << run.err;
+  EXPECT_NE(ReadTextFile(root_ / "partial" / "frames.csv").find("frame_2.png"), std::string::npos);
+
+  // A corrupt JPEG (cut in half).
+  args = dataset("corrupt");
+  std::vector<uchar> jpeg;
+  cv::imencode(".jpg", cv::Mat(6, 8, CV_8UC3, cv::Scalar(20, 120, 220)), jpeg);
+  WriteFileAtomic(root_ / "corrupt" / "images" / "frame_1.png", std::string(reinterpret_cast<char*>(jpeg.data()), jpeg.size() / 2));
+  ExpectBadInput(args, root_ / "out2", "frame_1.png: corrupt JPEG");
+
+  // Images of two sizes.
+  args = dataset("sizes");
+  WriteImage(root_ / "sizes" / "images" / "frame_2.png", test::TestImage(2, 16, 12));
+  ExpectBadInput(args, root_ / "out3", "the images have 2 sizes, 8x6 (2 frames: images/frame_0.png, images/frame_1.png); 16x12 (1 frame: images/frame_2.png)");
+
+  // A zero and a negative focal length.
+  for (const char* focal : {"0", "-7.5"}) {
+    args = dataset("focal");
+    std::string json = ReadTextFile(root_ / "focal" / "transforms.json");
+    const std::size_t at = json.find("\"fl_x\": ") + 8;
+    json.replace(at, json.find(',', at) - at, focal);
+    WriteFileAtomic(root_ / "focal" / "transforms.json", json);
+    ExpectBadInput(args, root_ / "out4", "must be positive");
+  }
+
+  // An image that is a symbolic link out of the dataset folder.
+  args = dataset("link");
+  WriteImage(root_ / "elsewhere" / "secret.png", test::TestImage(5));
+  fs::remove(root_ / "link" / "images" / "frame_0.png");
+  fs::create_symlink(root_ / "elsewhere" / "secret.png", root_ / "link" / "images" / "frame_0.png");
+  ExpectBadInput(args, root_ / "out5", "escapes the dataset folder");
 }
 
 }  // namespace

@@ -20,7 +20,14 @@ std::string Read(const fs::path& p) { return ReadTextFile(p); }
 
 double PoseDiff(const Rigid3d& a, const Rigid3d& b) { return (a.ToMatrix() - b.ToMatrix()).cwiseAbs().maxCoeff(); }
 
-void Import(const std::string& from, const fs::path& in, const fs::path& out, ImportOptions o = {}) {
+// Round trips keep the distortion in the camera (the default import undistorts: ImportUndistorts).
+ImportOptions AsIs() {
+  ImportOptions o;
+  o.undistort = false;
+  return o;
+}
+
+void Import(const std::string& from, const fs::path& in, const fs::path& out, ImportOptions o = AsIs()) {
   o.from = from;
   o.in = in;
   ImportCaptureLog(o, out);
@@ -139,14 +146,14 @@ TEST(Formats, ImageFolderImport) {
   const auto poses = ReadTum(root / "in" / "poses.tum");
   EXPECT_EQ(log.frames[2].world_from_cam.translation, poses[2].pose.translation);
 
-  ImportOptions o;
+  ImportOptions o = AsIs();
   o.camera = "SIMPLE_RADIAL 8 6 7,4,3,0.01";
   o.poses = root / "in" / "poses.tum";
   Import("images", root / "in", root / "log_spec", o);
   EXPECT_EQ(ReadCaptureLog(root / "log_spec").camera.model, CameraModel::kSimpleRadial);
 }
 
-std::string ImportError(const std::string& from, const fs::path& in, const fs::path& out, ImportOptions o = {}) {
+std::string ImportError(const std::string& from, const fs::path& in, const fs::path& out, ImportOptions o = AsIs()) {
   try {
     Import(from, in, out, o);
   } catch (const InputError& e) {
@@ -169,15 +176,20 @@ TEST(Formats, BadInputsWriteNothing) {
   WriteFileAtomic(root / "img" / "poses.tum", tum.substr(0, tum.find('\n', tum.find('\n') + 1)) + "\n");
   EXPECT_TRUE(has(ImportError("images", root / "img", root / "out"), "1 poses for 3 images"));
   WriteFileAtomic(root / "img" / "poses.tum", tum);
-  ImportOptions spec;
+  ImportOptions spec = AsIs();
   spec.camera = "PINHOLE 8 6 7,7,4";
   EXPECT_TRUE(has(ImportError("images", root / "img", root / "out", spec), "--camera: model PINHOLE takes 4 parameters"));
   spec.camera = "PINHOLE 16 12 7,7,4,3";
-  EXPECT_TRUE(has(ImportError("images", root / "img", root / "out", spec), "image is 8x6 but the camera is 16x12"));
+  EXPECT_TRUE(has(ImportError("images", root / "img", root / "out", spec), "the images are 8x6 (after EXIF orientation) but the camera says 16x12"));
 
   test::WriteColmapDataset(root / "colmap");
   fs::remove(root / "colmap" / "images" / "img_1.png");
-  EXPECT_TRUE(has(ImportError("colmap", root / "colmap", root / "out"), "image 2 'img_1.png': no such image file"));
+  ImportOptions strict = AsIs();
+  strict.strict = true;
+  EXPECT_TRUE(has(ImportError("colmap", root / "colmap", root / "out", strict),
+                  "1 of 3 frames have no image file: img_1.png (without --strict they are left out)"));
+  Import("colmap", root / "colmap", root / "partial");  // without --strict: the other two
+  EXPECT_EQ(ReadCaptureLog(root / "partial").frames.size(), 2u);
   EXPECT_TRUE(has(ImportError("colmap", root / "img", root / "out"), "no COLMAP model"));
 
   test::WriteNerfstudioDataset(root / "ns");

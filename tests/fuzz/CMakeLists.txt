@@ -30,7 +30,7 @@ target_compile_options(mavis_fuzz_parsers PUBLIC ${fuzz_compile} PRIVATE -fopenm
 target_link_libraries(mavis_fuzz_parsers PUBLIC
   Eigen3::Eigen spdlog::spdlog nlohmann_json::nlohmann_json yaml-cpp OpenSSL::Crypto TBB::tbb Threads::Threads
   opencv_core opencv_imgproc opencv_imgcodecs)
-# quality/image_file.cc checks images with libpng and libjpeg directly.
+# core/image_checked.cc checks images with libpng and libjpeg directly.
 find_package(PNG QUIET)
 find_package(JPEG QUIET)
 foreach(lib PNG::PNG JPEG::JPEG)

@@ -50,7 +50,18 @@ TEST_F(BatchConfig, LogPathsResolveAgainstTheConfigFolder) {
 }
 
 TEST_F(BatchConfig, LogErrorsNameTheKey) {
-  EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"log", {{"path", "flight"}}}}, dir_); }).find("log.instances is required"),
+  EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"log", {{"instances", "instances.json"}}}}, dir_); }).find("log.path is required"),
+            std::string::npos);
+  // Without instances the whole scene is modelled; a box must be one.
+  EXPECT_NO_THROW(NormalizeBatchConfig({{"log", {{"path", "flight"}}}}, dir_));
+  EXPECT_NO_THROW(NormalizeBatchConfig({{"log", {{"path", "flight"}, {"box", {-1, -1, 0, 1, 1, 2}}}}}, dir_));
+  EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"log", {{"path", "flight"}, {"box", {-1, -1, 0, 1, -2, 2}}}}}, dir_); })
+                .find("log.box must be [xmin, ymin, zmin, xmax, ymax, zmax] with each min < max"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([&] {
+              NormalizeBatchConfig({{"log", {{"path", "flight"}, {"box", {0, 0, 0, 1, 1, 1}}, {"instances", "instances.json"}}}},
+                                   dir_);
+            }).find("give one of instances, box and crop"),
             std::string::npos);
   EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"log", {{"path", "nowhere"}, {"instances", "instances.json"}}}}, dir_); })
                 .find("log.path"),

@@ -13,7 +13,6 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/image.h"
-#include "quality/image_file.h"
 #include "quality/niqe.h"
 #include "quality/synthetic.h"
 

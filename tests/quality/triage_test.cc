@@ -248,6 +248,9 @@ TEST(Triage, RunsOnACaptureLog) {
   const nlohmann::json m = RunTriage(options, dir / "log", dir / "out");
   EXPECT_EQ(m["frames"], 30);
   EXPECT_EQ(m["kept"].get<int>() + m["dropped"].get<int>(), 30);
+  // The neighbour comparisons say what order they assume.
+  EXPECT_EQ(m["neighbours"]["order"], "timestamp");
+  EXPECT_EQ(m["neighbours"]["window"], options.window);
   ASSERT_TRUE(m.contains("ground_truth"));
   EXPECT_GE(m["ground_truth"]["recall"].get<double>(), 0.9);
   for (const char* f : {"quality.csv", "keep.txt", "quality.svg", "metrics.json"}) {

@@ -41,7 +41,8 @@ TEST(GuidedMatching, SymmetricColumnGhostPoseIsRejected) {
     rec.images.push_back(std::move(im));
   }
   UndistortKeypoints(rec);
-  const MatchingOptions options;
+  MatchingOptions options;
+  options.scene_depth = kDefaultSceneDepth;
   const PairTolerance tolerance = PairToleranceFromPriors(options, rec.camera, 0.05, 1.0);
   // Share of a pair's matches that the true poses explain to within 2 px.
   auto consistent = [&](const PairMatches& m) {
@@ -74,6 +75,33 @@ TEST(GuidedMatching, SymmetricColumnGhostPoseIsRejected) {
   EXPECT_FALSE(near.prior_conflict);
   EXPECT_GT(near.matches.size(), 50u);
   EXPECT_GT(consistent(near), 0.95);
+}
+
+TEST(SceneDepth, FromSparsePointsElseFromConvergingOpticalAxesElseTheDefault) {
+  SyntheticSceneOptions o;
+  o.position_noise = 0;
+  o.rotation_noise_deg = 0;
+  const SyntheticScene scene = MakeSyntheticScene(o);
+  // The orbit looks at the column's axis, 3 m away.
+  SceneDepth depth = EstimateSceneDepth(scene.reconstruction, {}, 70.0);
+  EXPECT_EQ(depth.source, "optical axes");
+  EXPECT_NEAR(depth.depth, o.orbit_radius, 0.3);
+  EXPECT_GT(depth.frames, 100);
+  // The points in view, near face and far face alike (there is no occlusion test), and the floor.
+  depth = EstimateSceneDepth(scene.reconstruction, scene.true_points, 70.0);
+  EXPECT_EQ(depth.source, "sparse points");
+  EXPECT_NEAR(depth.depth, o.orbit_radius, 0.5);
+  // Cameras in a row facing a wall: parallel axes meet nowhere.
+  Reconstruction row;
+  row.camera = o.camera;
+  for (int i = 0; i < 6; ++i) {
+    RefineImage im;
+    im.cam_from_world = Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(-0.3 * i, 0, 0));
+    row.images.push_back(im);
+  }
+  depth = EstimateSceneDepth(row, {}, 70.0);
+  EXPECT_EQ(depth.source, "default");
+  EXPECT_EQ(depth.depth, kDefaultSceneDepth);
 }
 
 }  // namespace

@@ -1,4 +1,5 @@
-#include "quality/image_file.h"
+// libpng / libjpeg decoders with error handlers that do not print: ReadImageChecked (core/image.h).
+#include "core/image.h"
 
 #include <csetjmp>
 #include <cstdint>
@@ -126,7 +127,7 @@ std::string JpegProblem(const std::string& bytes) {
 
 }  // namespace
 
-cv::Mat ReadImageChecked(const std::filesystem::path& path) {
+cv::Mat ReadImageChecked(const std::filesystem::path& path, int flags) {
   MAVIS_CHECK_INPUT(std::filesystem::is_regular_file(path), "{}: no such image file", path.string());
   const std::string bytes = ReadTextFile(path);
   MAVIS_CHECK_INPUT(!bytes.empty(), "{}: empty file, not an image", path.string());
@@ -140,7 +141,7 @@ cv::Mat ReadImageChecked(const std::filesystem::path& path) {
   cv::Mat image;
   try {
     image = cv::imdecode(cv::_InputArray(reinterpret_cast<const uchar*>(bytes.data()), int(bytes.size())),
-                         cv::IMREAD_UNCHANGED);
+                         flags);
   } catch (const cv::Exception& e) {
     // OpenCV asserts on what a header claims (too large) and on decoder failures: the file's fault.
     ThrowInput("{}: cannot decode image (too large or corrupt): OpenCV: {}", path.string(), e.err);
