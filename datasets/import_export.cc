@@ -439,7 +439,9 @@ bool NaturalLess(const std::string& a, const std::string& b) {
 Undistortion MakeUndistortion(const Camera& source) {
   source.Check("undistort");
   const Distortion8 d = source.distortion();
-  const cv::Matx33d k(source.fx(), 0, source.cx(), 0, source.fy(), source.cy(), 0, 0, 1);
+  // OpenCV puts the top-left pixel's centre at (0, 0), our cameras (as COLMAP) at (0.5, 0.5).
+  const double cx = source.cx() - 0.5, cy = source.cy() - 0.5;
+  const cv::Matx33d k(source.fx(), 0, cx, 0, source.fy(), cy, 0, 0, 1);
   const cv::Mat coefficients(1, 8, CV_64F, const_cast<double*>(d.data()));
   // Where the source image's border lands without distortion, at the same focal length: the
   // largest axis-aligned rectangle inside that curve holds only pixels the source covers.
@@ -471,7 +473,7 @@ Undistortion MakeUndistortion(const Camera& source) {
   Undistortion u;
   u.source = source;
   u.target = Camera::Pinhole(x1 - x0 + 1, y1 - y0 + 1, source.fx(), source.fy(), source.cx() - x0, source.cy() - y0);
-  const cv::Matx33d target_k(source.fx(), 0, source.cx() - x0, 0, source.fy(), source.cy() - y0, 0, 0, 1);
+  const cv::Matx33d target_k(source.fx(), 0, cx - x0, 0, source.fy(), cy - y0, 0, 0, 1);
   cv::initUndistortRectifyMap(k, coefficients, cv::noArray(), target_k, cv::Size(u.target.width, u.target.height),
                               CV_32FC1, u.map_x, u.map_y);
   return u;

@@ -68,7 +68,8 @@ TEST(Import, UndistortsOnceIntoThePinholeCropOfTheTrueImage) {
   cv::Mat photo(h, w, CV_8UC3);
   for (int v = 0; v < h; ++v) {
     for (int u = 0; u < w; ++u) {
-      const Eigen::Vector3d ray = lens.CamFromImg(Eigen::Vector2d(u, v));
+      // Pixel centres at (u + 0.5, v + 0.5), as COLMAP (docs/formats.md).
+      const Eigen::Vector3d ray = lens.CamFromImg(Eigen::Vector2d(u + 0.5, v + 0.5));
       const double x = lens.fx() * ray.x() / ray.z() + lens.cx(), y = lens.fy() * ray.y() / ray.z() + lens.cy();
       photo.at<cv::Vec3b>(v, u) = cv::Vec3b::all(cv::saturate_cast<uchar>(Pattern(x, y)));
     }
@@ -100,7 +101,7 @@ TEST(Import, UndistortsOnceIntoThePinholeCropOfTheTrueImage) {
   double error = 0, worst = 0;
   for (int v = 0; v < image.rows; ++v) {
     for (int u = 0; u < image.cols; ++u) {
-      const double e = std::abs(image.at<cv::Vec3b>(v, u)[0] - Pattern(u + x0, v + y0));
+      const double e = std::abs(image.at<cv::Vec3b>(v, u)[0] - Pattern(u + 0.5 + x0, v + 0.5 + y0));
       error += e;
       worst = std::max(worst, e);
     }

@@ -5,3 +5,6 @@ mavis_test(demo_test SOURCES demo_test.cc DEPS mavis_core LABELS slow TIMEOUT 18
 add_dependencies(demo_test mavis_cli)
 mavis_test(post_flight_test SOURCES post_flight_test.cc DEPS mavis_core LABELS slow TIMEOUT 900)
 add_dependencies(post_flight_test mavis_cli)
+# Real photographs (../shared/data/fox): skips when ../shared is absent.
+mavis_test(fox_test SOURCES fox_test.cc DEPS mavis_core LABELS slow TIMEOUT 900)
+add_dependencies(fox_test mavis_cli)
