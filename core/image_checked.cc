@@ -28,7 +28,8 @@ bool StartsWith(const std::string& bytes, const char* magic, std::size_t n) {
 
 // Every chunk's length and CRC up to IEND: the simplified API below stops after the image
 // data, and OpenCV's decoder then prints "libpng error: IEND: CRC error" for a damaged tail.
-std::string PngChunkProblem(const std::string& bytes) {
+// `colour_managed`: a gAMA, cHRM, sRGB, iCCP or sBIT chunk is present.
+std::string PngChunkProblem(const std::string& bytes, bool* colour_managed) {
   std::size_t pos = 8;
   while (true) {
     if (bytes.size() - pos < 12) return "truncated before IEND";
@@ -40,14 +41,19 @@ std::string PngChunkProblem(const std::string& bytes) {
     const std::string type(bytes.data() + pos + 4, 4);
     if (crc32(crc32(0, nullptr, 0), p + 4, length + 4) != stored) return type + ": CRC error";
     if (type == "IEND") return {};
+    if (type == "gAMA" || type == "cHRM" || type == "sRGB" || type == "iCCP" || type == "sBIT") *colour_managed = true;
     pos += 12 + std::size_t(length);
   }
 }
 
 // Decodes all of a PNG with libpng's simplified API, whose handlers keep messages in the
-// png_image instead of printing them. Returns libpng's error, "" when the file decodes.
-std::string PngProblem(const std::string& bytes) {
-  if (std::string chunks = PngChunkProblem(bytes); !chunks.empty()) return chunks;
+// png_image instead of printing them. Returns libpng's error, "" when the file decodes. With
+// `pixels`, an 8-bit RGB or grey file without palette, alpha or colour-management chunks (for
+// which the simplified API would convert what OpenCV leaves alone) is decoded into it as
+// OpenCV's IMREAD_UNCHANGED would (BGR or grey), so the file is decoded once; others leave it empty.
+std::string PngProblem(const std::string& bytes, cv::Mat* pixels) {
+  bool colour_managed = false;
+  if (std::string chunks = PngChunkProblem(bytes, &colour_managed); !chunks.empty()) return chunks;
   png_image image;
   std::memset(&image, 0, sizeof(image));
   image.version = PNG_IMAGE_VERSION;
@@ -56,6 +62,7 @@ std::string PngProblem(const std::string& bytes) {
     png_image_free(&image);
     return message.empty() ? "unreadable PNG header" : message;
   }
+  const bool plain = image.format == PNG_FORMAT_RGB || image.format == PNG_FORMAT_GRAY;
   image.format &= ~PNG_FORMAT_FLAG_COLORMAP;  // palette images expand to their colours
   // A header may claim any size: no buffer beyond what OpenCV would decode (CV_IO_MAX_IMAGE_PIXELS).
   constexpr std::uint64_t kMaxPixels = std::uint64_t(1) << 30;
@@ -63,10 +70,21 @@ std::string PngProblem(const std::string& bytes) {
     png_image_free(&image);
     return fmt::format("{}x{} pixels, more than {} are not decoded", image.width, image.height, kMaxPixels);
   }
-  std::vector<unsigned char> pixels(PNG_IMAGE_SIZE(image));
-  if (!png_image_finish_read(&image, nullptr, pixels.data(), 0, nullptr) || PNG_IMAGE_FAILED(image)) {
+  std::vector<unsigned char> scratch;
+  unsigned char* buffer = nullptr;
+  if (pixels && plain && !colour_managed) {
+    const bool grey = image.format == PNG_FORMAT_GRAY;
+    if (!grey) image.format = PNG_FORMAT_BGR;
+    pixels->create(static_cast<int>(image.height), static_cast<int>(image.width), grey ? CV_8UC1 : CV_8UC3);
+    buffer = pixels->data;
+  } else {
+    scratch.resize(PNG_IMAGE_SIZE(image));
+    buffer = scratch.data();
+  }
+  if (!png_image_finish_read(&image, nullptr, buffer, 0, nullptr) || PNG_IMAGE_FAILED(image)) {
     const std::string message = image.message;
     png_image_free(&image);
+    if (pixels) pixels->release();
     return message.empty() ? "corrupt PNG data" : message;
   }
   png_image_free(&image);
@@ -101,27 +119,48 @@ void JpegEmitMessage(j_common_ptr cinfo, int level) {
 void JpegSilent(j_common_ptr) {}
 
 // Decodes all of a JPEG; returns libjpeg's error or first corrupt-data warning, "" when clean.
-std::string JpegProblem(const std::string& bytes) {
+// With `pixels`, a colour or grey file of at most 2^26 pixels is decoded into it as OpenCV's
+// IMREAD_UNCHANGED would (BGR or grey, libjpeg's defaults, as OpenCV's decoder sets them), so
+// the file is decoded once; otherwise (CMYK, larger) it is left empty. Larger images are still
+// checked row by row, so a header claiming a huge size allocates nothing before the data fails.
+std::string JpegProblem(const std::string& bytes, cv::Mat* pixels) {
   jpeg_decompress_struct cinfo;
   JpegErrors errors;
   cinfo.err = jpeg_std_error(&errors.manager);
   errors.manager.error_exit = JpegErrorExit;
   errors.manager.emit_message = JpegEmitMessage;
   errors.manager.output_message = JpegSilent;
-  // No object with a destructor lives between setjmp and a longjmp: the row is libjpeg's.
+  // No object with a destructor lives between setjmp and a longjmp: the rows are libjpeg's or
+  // point into the caller's `pixels`.
   if (setjmp(errors.jump) != 0) {
     jpeg_destroy_decompress(&cinfo);
+    if (pixels) pixels->release();
     return errors.message[0] != '\0' ? errors.message : "corrupt JPEG";
   }
   jpeg_create_decompress(&cinfo);
   jpeg_mem_src(&cinfo, reinterpret_cast<const unsigned char*>(bytes.data()), static_cast<unsigned long>(bytes.size()));
   jpeg_read_header(&cinfo, TRUE);
+  constexpr std::uint64_t kMaxDecodedPixels = std::uint64_t(1) << 26;
+  const bool grey = cinfo.jpeg_color_space == JCS_GRAYSCALE;
+  const bool into = pixels && (grey || cinfo.jpeg_color_space == JCS_YCbCr || cinfo.jpeg_color_space == JCS_RGB) &&
+                    std::uint64_t(cinfo.image_width) * cinfo.image_height <= kMaxDecodedPixels;
+  if (into) cinfo.out_color_space = grey ? JCS_GRAYSCALE : JCS_EXT_BGR;
   jpeg_start_decompress(&cinfo);
-  JSAMPARRAY rows = (*cinfo.mem->alloc_sarray)(reinterpret_cast<j_common_ptr>(&cinfo), JPOOL_IMAGE,
-                                               cinfo.output_width * cinfo.output_components, 1);
-  while (cinfo.output_scanline < cinfo.output_height) jpeg_read_scanlines(&cinfo, rows, 1);
+  if (into) {
+    pixels->create(static_cast<int>(cinfo.output_height), static_cast<int>(cinfo.output_width),
+                   CV_8UC(cinfo.output_components));
+    while (cinfo.output_scanline < cinfo.output_height) {
+      JSAMPROW row = pixels->ptr<unsigned char>(static_cast<int>(cinfo.output_scanline));
+      jpeg_read_scanlines(&cinfo, &row, 1);
+    }
+  } else {
+    JSAMPARRAY rows = (*cinfo.mem->alloc_sarray)(reinterpret_cast<j_common_ptr>(&cinfo), JPOOL_IMAGE,
+                                                 cinfo.output_width * cinfo.output_components, 1);
+    while (cinfo.output_scanline < cinfo.output_height) jpeg_read_scanlines(&cinfo, rows, 1);
+  }
   jpeg_finish_decompress(&cinfo);
   jpeg_destroy_decompress(&cinfo);
+  if (errors.message[0] != '\0' && pixels) pixels->release();
   return errors.message;
 }
 
@@ -132,11 +171,15 @@ cv::Mat ReadImageChecked(const std::filesystem::path& path, int flags) {
   const std::string bytes = ReadTextFile(path);
   MAVIS_CHECK_INPUT(!bytes.empty(), "{}: empty file, not an image", path.string());
   if (StartsWith(bytes, "\x89PNG\r\n\x1a\n", 8)) {
-    const std::string problem = PngProblem(bytes);
+    cv::Mat pixels;
+    const std::string problem = PngProblem(bytes, flags == cv::IMREAD_UNCHANGED ? &pixels : nullptr);
     MAVIS_CHECK_INPUT(problem.empty(), "{}: corrupt PNG ({})", path.string(), problem);
+    if (!pixels.empty()) return pixels;  // decoded once
   } else if (StartsWith(bytes, "\xff\xd8\xff", 3)) {
-    const std::string problem = JpegProblem(bytes);
+    cv::Mat pixels;
+    const std::string problem = JpegProblem(bytes, flags == cv::IMREAD_UNCHANGED ? &pixels : nullptr);
     MAVIS_CHECK_INPUT(problem.empty(), "{}: corrupt JPEG ({})", path.string(), problem);
+    if (!pixels.empty()) return pixels;  // decoded once; other flags (EXIF orientation, ...) go to OpenCV
   }
   cv::Mat image;
   try {

@@ -5,6 +5,8 @@
 #include <string>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
 #include "core/fs.h"
@@ -76,6 +78,40 @@ TEST(Image, UndecodableFilesAreInputErrors) {
   WriteImage(dir / "ok.png", cv::Mat(6, 8, CV_8UC3, cv::Scalar(1, 2, 3)));
   EXPECT_EQ(ReadImage(dir / "ok.png").size(), cv::Size(8, 6));
   fs::remove_all(dir);
+}
+
+// ReadImageChecked decodes JPEGs and plain PNGs once, itself: the pixels must be OpenCV's,
+// bit for bit, and the other PNGs (16-bit, alpha, palette) still come out as OpenCV gives them.
+TEST(Image, CheckedDecodeIsOpenCvsDecode) {
+  const std::filesystem::path dir = std::filesystem::path(testing::TempDir()) / "image_checked_jpeg";
+  std::filesystem::create_directories(dir);
+  cv::Mat colour(97, 131, CV_8UC3);
+  cv::randu(colour, 0, 255);
+  cv::Mat grey(64, 48, CV_8UC1);
+  cv::randu(grey, 0, 255);
+  std::vector<std::filesystem::path> files = {dir / "colour.jpg", dir / "grey.jpg", dir / "colour.png",
+                                              dir / "grey.png", dir / "wide.png", dir / "alpha.png"};
+  ASSERT_TRUE(cv::imwrite(files[0].string(), colour, {cv::IMWRITE_JPEG_QUALITY, 90}));
+  ASSERT_TRUE(cv::imwrite(files[1].string(), grey));
+  ASSERT_TRUE(cv::imwrite(files[2].string(), colour));
+  ASSERT_TRUE(cv::imwrite(files[3].string(), grey));
+  cv::Mat wide, alpha;
+  colour.convertTo(wide, CV_16UC3, 257.0);
+  cv::cvtColor(colour, alpha, cv::COLOR_BGR2BGRA);
+  ASSERT_TRUE(cv::imwrite(files[4].string(), wide));
+  ASSERT_TRUE(cv::imwrite(files[5].string(), alpha));
+  // Real photos too, when ../shared is beside the checkout.
+  const std::filesystem::path shared(MAVIS_SHARED_DIR);
+  for (const char* name : {"data/fox/images/0001.jpg", "data/fox/images/0115.jpg", "niqe/images/live_image1.png",
+                           "niqe/images/tid2013_I03.png"})
+    if (std::filesystem::exists(shared / name)) files.push_back(shared / name);
+  for (const auto& file : files) {
+    const cv::Mat ours = ReadImageChecked(file);
+    const cv::Mat theirs = cv::imread(file.string(), cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(ours.type(), theirs.type()) << file;
+    ASSERT_EQ(ours.size(), theirs.size()) << file;
+    EXPECT_EQ(cv::norm(ours, theirs, cv::NORM_INF), 0.0) << file;
+  }
 }
 
 }  // namespace
