@@ -6,36 +6,23 @@
 #include <fmt/format.h>
 
 #include "core/fs.h"
+#include "core/markup.h"
 
 namespace mavis {
 namespace {
 namespace fs = std::filesystem;
 
-std::string Escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '&': out += "&amp;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
 std::string FormatValue(const nlohmann::json& v) {
   if (v.is_number_float()) return fmt::format("{:.4g}", v.get<double>());
-  if (v.is_string()) return Escape(v.get<std::string>());
-  return Escape(v.dump());
+  if (v.is_string()) return EscapeMarkup(v.get<std::string>());
+  return EscapeMarkup(v.dump());
 }
 
 std::string MetricsCell(const nlohmann::json& metrics) {
   std::string cell;
   for (const auto& [name, value] : metrics.items()) {
     if (value.is_structured()) continue;
-    cell += fmt::format("<span class=m>{}&nbsp;=&nbsp;{}</span> ", Escape(name), FormatValue(value));
+    cell += fmt::format("<span class=m>{}&nbsp;=&nbsp;{}</span> ", EscapeMarkup(name), FormatValue(value));
   }
   return cell;
 }
@@ -82,7 +69,7 @@ std::string FlightTable(const std::string& id, const nlohmann::json& flight) {
   return fmt::format("<h3>{}</h3>\n<p>{} collisions, min clearance {} m, {} s flown.</p>\n"
                      "<table><tr><th>instance</th><th>class</th><th>scanned</th><th>scan (m)</th><th>frames</th>"
                      "<th>coverage</th><th>coverage of the observable</th></tr>\n{}</table>\n",
-                     Escape(id), FormatValue(flight.value("collisions", nlohmann::json())),
+                     EscapeMarkup(id), FormatValue(flight.value("collisions", nlohmann::json())),
                      FormatValue(flight.value("min_clearance", nlohmann::json())),
                      FormatValue(flight.value("duration", nlohmann::json())), rows);
 }
@@ -98,7 +85,7 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
     const double s = manifest["timings"].value("seconds", 0.0);
     seconds += s;
     ++stages;
-    rows += fmt::format("<tr><td>{}</td><td><code>{}</code></td><td>{:.1f}</td><td>{}</td></tr>\n", Escape(id),
+    rows += fmt::format("<tr><td>{}</td><td><code>{}</code></td><td>{:.1f}</td><td>{}</td></tr>\n", EscapeMarkup(id),
                         manifest.value("key", "").substr(0, 12), s, MetricsCell(manifest["metrics"]));
     std::string prefix = id + "_";
     std::replace(prefix.begin(), prefix.end(), '/', '_');
@@ -108,8 +95,8 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
     if (type == "triage") images = CopyFigures(dir, ".svg", 1, ctx.out_dir, prefix);
     if (type == "splat") images = CopyFigures(dir / "renders", ".png", 3, ctx.out_dir, prefix);
     if (!images.empty()) {
-      figures += fmt::format("<h3>{}</h3>\n<div class=figs>", Escape(id));
-      for (const auto& img : images) figures += fmt::format("<img src=\"{}\" alt=\"{}\">", img, Escape(img));
+      figures += fmt::format("<h3>{}</h3>\n<div class=figs>", EscapeMarkup(id));
+      for (const auto& img : images) figures += fmt::format("<img src=\"{}\" alt=\"{}\">", img, EscapeMarkup(img));
       figures += "</div>\n";
     }
   }

@@ -15,6 +15,7 @@
 #include "core/fs.h"
 #include "core/image.h"
 #include "core/log.h"
+#include "core/markup.h"
 #include "core/parallel.h"
 #include "datasets/capture_log.h"
 
@@ -287,7 +288,7 @@ std::string Svg(const std::vector<FrameQuality>& r, const TriageOptions& options
     for (std::size_t i = 0; i < n; ++i) {
       if (!r[i].keep) {
         s += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"3.5\" fill=\"#d62728\"><title>frame {}: {}</title></circle>\n",
-                         x_of(i), y_of(pa.value(r[i])), r[i].frame, r[i].reason);
+                         x_of(i), y_of(pa.value(r[i])), r[i].frame, EscapeMarkup(r[i].reason));
       }
     }
   }

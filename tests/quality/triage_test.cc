@@ -256,6 +256,11 @@ TEST(Triage, RunsOnACaptureLog) {
   for (const char* f : {"quality.csv", "keep.txt", "quality.svg", "metrics.json"}) {
     EXPECT_TRUE(std::filesystem::is_regular_file(dir / "out" / f)) << f;
   }
+  // The figure is well-formed SVG: reasons such as "relative sharpness 0.8 < 0.87" are escaped
+  // (a raw '<' made browsers show the report's triage figure as a broken image).
+  const std::string svg = ReadTextFile(dir / "out" / "quality.svg");
+  EXPECT_EQ(svg.find(" < "), std::string::npos);
+  if (m["dropped_by_reason"].contains("blur")) EXPECT_NE(svg.find(" &lt; "), std::string::npos);
   const std::string keep = ReadTextFile(dir / "out" / "keep.txt");
   const std::string csv = ReadTextFile(dir / "out" / "quality.csv");
   EXPECT_EQ(csv.substr(0, csv.find('\n')), "frame,niqe,niqe_norm,sharpness,relative_sharpness,keep,reason");
