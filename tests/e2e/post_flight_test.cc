@@ -42,15 +42,18 @@ TEST(PostFlight, LogBatchRunsTriageRefineSplatAndCaches) {
   ASSERT_EQ(first.exit_code, 0) << first.err;
   EXPECT_NE(first.out.find("report: "), std::string::npos) << first.out;
   // The model is scored, not only written: held-out PSNR above a floor. 1000 iterations at
-  // 320 x 240, full frame (walls included) from a 5 cm / 1 deg pose prior gave 16.6 dB (200
-  // iterations: 12.1 dB), so 15 dB is a regression floor, not a quality goal.
+  // 320 x 240, full frame (walls included, 4 held-out views) from a 5 cm / 1 deg pose prior gave
+  // 14.7-18.0 dB: the splat seed alone moves it by 2.7 dB (14.7 and 17.4 dB on the same refined
+  // poses), as does refine's scene depth (estimated 1.8 m or 2.5 m, same pose accuracy). 200
+  // iterations gave 12.1 dB and a broken pipeline far less, so the floor sits at 13 dB, below
+  // that spread: a regression floor, not a quality goal.
   int models = 0;
   for (const auto& e : fs::recursive_directory_iterator(dir / "work" / "splat")) {
     if (e.path().filename() != "metrics.json" || !fs::exists(e.path().parent_path() / "model.ply")) continue;
     ++models;
     std::ifstream in(e.path());
     const nlohmann::json metrics = nlohmann::json::parse(in);
-    EXPECT_GE(metrics.at("psnr").get<double>(), 15.0) << metrics.dump();
+    EXPECT_GE(metrics.at("psnr").get<double>(), 13.0) << metrics.dump();
     EXPECT_GE(metrics.at("test_views").get<int>(), 1);
   }
   EXPECT_EQ(models, 1);
