@@ -35,7 +35,7 @@ void Setup(CLI::App& app) {
                   "RMS rotation error of poses.tum, degrees")->capture_default_str();
   cmd->add_option("--loss", o.refinement.bundle_adjustment.loss, "Robust loss: huber, cauchy or none")->capture_default_str();
   cmd->add_option("--solver", o.refinement.bundle_adjustment.linear_solver,
-                  "sparse_schur or sparse_normal_cholesky")->capture_default_str();
+                  "auto (sparse_schur up to 200 images, iterative_schur above), sparse_schur, iterative_schur or sparse_normal_cholesky")->capture_default_str();
   cmd->add_flag("--refine-intrinsics", o.refinement.bundle_adjustment.refine_focal, "Also refine the focal length");
   cmd->add_flag("--refine-distortion", o.refinement.bundle_adjustment.refine_distortion,
                 "Also refine the distortion coefficients");

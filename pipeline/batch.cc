@@ -132,7 +132,7 @@ nlohmann::json DemoConfig() {
           // column's frames are triaged, refined and modelled.
           {"instances", {{"classes", {"column"}}, {"max", 1}, {"fly", "all"}}},
           {"fly", {{"capture", {{"fps", 1.0}}}}},
-          // Ten matching partners a frame (24 by default) keep the refine stage to a few minutes.
+          // At most ten matching partners a frame (up to 24 by default) keep the refine stage to a few minutes.
           {"refine", {{"matching", {{"max_pairs_per_image", 10}}}}},
           {"splat", {{"iterations", 2000}, {"downscale", 2}, {"max_gaussians", 100000}}}};
 }

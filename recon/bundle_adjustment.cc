@@ -7,9 +7,13 @@
 #include <limits>
 #include <memory>
 
+#include <Eigen/Geometry>
+
+#include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include "core/error.h"
+#include "core/log.h"
 #include "core/parallel.h"
 #include "recon/cost_functions.h"
 
@@ -23,9 +27,17 @@ void BundleAdjustmentOptions::Check() const {
                     prior_position_sigma);
   MAVIS_CHECK_INPUT(prior_rotation_sigma_deg > 0, "bundle_adjustment.prior_rotation_sigma_deg: {} must be positive",
                     prior_rotation_sigma_deg);
-  MAVIS_CHECK_INPUT(linear_solver == "sparse_schur" || linear_solver == "sparse_normal_cholesky",
-                    "bundle_adjustment.linear_solver: '{}' is not sparse_schur or sparse_normal_cholesky",
+  MAVIS_CHECK_INPUT(linear_solver == "auto" || linear_solver == "sparse_schur" ||
+                        linear_solver == "sparse_normal_cholesky" || linear_solver == "iterative_schur",
+                    "bundle_adjustment.linear_solver: '{}' is not auto, sparse_schur, sparse_normal_cholesky or "
+                    "iterative_schur",
                     linear_solver);
+  MAVIS_CHECK_INPUT(preconditioner == "schur_jacobi" || preconditioner == "cluster_jacobi",
+                    "bundle_adjustment.preconditioner: '{}' is not schur_jacobi or cluster_jacobi", preconditioner);
+  MAVIS_CHECK_INPUT(pose_tolerance >= 0 && pose_tolerance < 1, "bundle_adjustment.pose_tolerance: {} is not in [0, 1)",
+                    pose_tolerance);
+  MAVIS_CHECK_INPUT(auto_iterative_images > 0, "bundle_adjustment.auto_iterative_images: {} must be positive",
+                    auto_iterative_images);
   MAVIS_CHECK_INPUT(max_iterations > 0, "bundle_adjustment.max_iterations: {} must be positive", max_iterations);
   MAVIS_CHECK_INPUT(function_tolerance > 0, "bundle_adjustment.function_tolerance: {} must be positive",
                     function_tolerance);
@@ -34,10 +46,67 @@ void BundleAdjustmentOptions::Check() const {
 nlohmann::json BundleAdjustmentSummary::ToJson() const {
   return {{"usable", usable},         {"iterations", iterations}, {"images", images},
           {"points", points},         {"residuals", residuals},   {"initial_cost", initial_cost},
-          {"final_cost", final_cost}, {"seconds", seconds}};
+          {"final_cost", final_cost}, {"seconds", seconds},     {"solver", solver},
+          {"linear_iterations", linear_iterations}, {"termination", termination}};
+}
+
+std::string ChooseLinearSolver(const BundleAdjustmentOptions& o, int images) {
+  if (o.linear_solver != "auto") return o.linear_solver;
+  return images > o.auto_iterative_images ? "iterative_schur" : "sparse_schur";
 }
 
 namespace {
+
+// One progress line per adjustment: iterations done (of the cap), cost, and how far the poses
+// moved in the last step; stops the solver once no pose moves by more than the tolerance.
+class ProgressCallback : public ceres::IterationCallback {
+ public:
+  ProgressCallback(Progress& progress, const std::vector<std::array<double, 7>>& pose, std::vector<int> active,
+                   double max_move, double max_turn_deg)
+      : progress_(progress), pose_(pose), active_(std::move(active)), max_move_(max_move),
+        max_turn_deg_(max_turn_deg), last_(pose) {}
+
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& s) override {
+    if (s.iteration == 0) {
+      initial_cost_ = s.cost;
+      return ceres::SOLVER_CONTINUE;
+    }
+    progress_.Add();
+    if (!s.step_is_successful) return ceres::SOLVER_CONTINUE;
+    // Largest change of a camera centre and of a rotation over this step.
+    double move = 0.0, turn = 0.0;
+    for (int i : active_) {
+      const auto& a = pose_[i];
+      const auto& b = last_[i];
+      const Eigen::Quaterniond qa(a[0], a[1], a[2], a[3]), qb(b[0], b[1], b[2], b[3]);
+      const Eigen::Vector3d ca = -(qa.conjugate() * Eigen::Vector3d(a[4], a[5], a[6]));
+      const Eigen::Vector3d cb = -(qb.conjugate() * Eigen::Vector3d(b[4], b[5], b[6]));
+      move = std::max(move, (ca - cb).norm());
+      turn = std::max(turn, qa.angularDistance(qb) * 180.0 / M_PI);
+      last_[i] = a;
+    }
+    progress_.SetStatus(fmt::format("cost {:.6g} ({:.3g} of the start), largest pose step {:.2g} mm {:.2g} deg",
+                                    s.cost, initial_cost_ > 0 ? s.cost / initial_cost_ : 1.0, 1e3 * move, turn));
+    spdlog::debug("bundle adjustment iteration {}: cost {:.8g}, largest pose step {:.3g} mm / {:.3g} deg, {} CG "
+                  "steps, {:.2f} s",
+                  s.iteration, s.cost, 1e3 * move, turn, s.linear_solver_iterations, s.cumulative_time_in_seconds);
+    if (move <= max_move_ && turn <= max_turn_deg_) {
+      poses_settled_ = true;
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+  bool poses_settled() const { return poses_settled_; }
+
+ private:
+  Progress& progress_;
+  const std::vector<std::array<double, 7>>& pose_;
+  std::vector<int> active_;
+  double max_move_, max_turn_deg_;
+  std::vector<std::array<double, 7>> last_;
+  double initial_cost_ = 0.0;
+  bool poses_settled_ = false;
+};
 
 bool SingleFocal(CameraModel m) {
   return m == CameraModel::kSimplePinhole || m == CameraModel::kSimpleRadial || m == CameraModel::kRadial;
@@ -78,7 +147,8 @@ void UnpackIntrinsics(const std::array<double, 12>& p, Camera& camera) {
 
 }  // namespace
 
-BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& o, Reconstruction& rec) {
+BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& o, Reconstruction& rec,
+                                     const std::vector<char>* use_points) {
   o.Check();
   const auto start = std::chrono::steady_clock::now();
   const int n_images = static_cast<int>(rec.images.size());
@@ -105,8 +175,11 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& o, Reconstru
 
   std::vector<int> observations(n_images, 0);
   BundleAdjustmentSummary summary;
-  for (Point3D& point : rec.points) {
-    if (!point.triangulated) continue;
+  std::vector<char> adjusted(rec.points.size(), 0);
+  for (std::size_t p = 0; p < rec.points.size(); ++p) {
+    Point3D& point = rec.points[p];
+    if (!point.triangulated || (use_points && !(*use_points)[p])) continue;
+    adjusted[p] = 1;
     ++summary.points;
     for (const TrackElement& e : point.inliers) {
       if (rec.images[e.image].excluded) continue;
@@ -157,15 +230,26 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& o, Reconstru
     }
   }
 
+  // Sparse Schur factors the reduced camera system: its fill grows with the camera pairs that
+  // share points, and building it costs Σ (track length)² per iteration, so with dense frames
+  // (long tracks) it dominates. Iterative Schur runs conjugate gradients on the implicit
+  // complement (cost linear in the observations), preconditioned by its block diagonal.
+  summary.solver = ChooseLinearSolver(o, summary.images);
   ceres::Solver::Options solver;
-  solver.linear_solver_type =
-      o.linear_solver == "sparse_schur" ? ceres::SPARSE_SCHUR : ceres::SPARSE_NORMAL_CHOLESKY;
+  solver.linear_solver_type = summary.solver == "sparse_schur"      ? ceres::SPARSE_SCHUR
+                              : summary.solver == "iterative_schur" ? ceres::ITERATIVE_SCHUR
+                                                                    : ceres::SPARSE_NORMAL_CHOLESKY;
   solver.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  if (o.linear_solver == "sparse_schur") {
+  if (summary.solver == "iterative_schur") {
+    solver.preconditioner_type = o.preconditioner == "cluster_jacobi" ? ceres::CLUSTER_JACOBI : ceres::SCHUR_JACOBI;
+    summary.solver += "/" + o.preconditioner;
+  }
+  if (summary.solver != "sparse_normal_cholesky") {
     // Points first: the Schur complement eliminates them, leaving the small camera system.
     auto ordering = std::make_shared<ceres::ParameterBlockOrdering>();
-    for (Point3D& point : rec.points) {
-      if (point.triangulated && problem.HasParameterBlock(point.xyz.data())) ordering->AddElementToGroup(point.xyz.data(), 0);
+    for (std::size_t p = 0; p < rec.points.size(); ++p) {
+      if (adjusted[p] && problem.HasParameterBlock(rec.points[p].xyz.data()))
+        ordering->AddElementToGroup(rec.points[p].xyz.data(), 0);
     }
     for (int i = 0; i < n_images; ++i) {
       if (observations[i] == 0) continue;
@@ -179,9 +263,22 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& o, Reconstru
   solver.num_threads = NumThreads();
   solver.minimizer_progress_to_stdout = false;
   solver.logging_type = ceres::SILENT;
+  Progress progress(fmt::format("bundle adjustment ({} images, {} points, {} observations, {})", summary.images,
+                                summary.points, summary.residuals, summary.solver),
+                    o.max_iterations);
+  std::vector<int> active;
+  for (int i = 0; i < n_images; ++i)
+    if (observations[i] > 0) active.push_back(i);
+  // With the camera refined too, settled poses do not mean settled intrinsics: Ceres' tolerances decide.
+  const double tolerance = refine_camera ? -1.0 : o.pose_tolerance;
+  ProgressCallback callback(progress, pose, std::move(active), tolerance * o.prior_position_sigma,
+                            tolerance * o.prior_rotation_sigma_deg);
+  solver.callbacks.push_back(&callback);
+  solver.update_state_every_iteration = true;
   ceres::Solver::Summary ceres_summary;
   ceres::Solve(solver, &problem, &ceres_summary);
-  spdlog::info("bundle adjustment: {}", ceres_summary.BriefReport());
+  progress.Finish();
+  spdlog::debug("bundle adjustment: {}", ceres_summary.BriefReport());
   spdlog::debug("{}", ceres_summary.FullReport());
 
   summary.usable = ceres_summary.IsSolutionUsable();
@@ -189,6 +286,11 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& o, Reconstru
   summary.initial_cost = ceres_summary.initial_cost;
   summary.final_cost = ceres_summary.final_cost;
   summary.report = ceres_summary.BriefReport();
+  for (const ceres::IterationSummary& it : ceres_summary.iterations) summary.linear_iterations += it.linear_solver_iterations;
+  summary.termination = ceres_summary.termination_type == ceres::CONVERGENCE      ? "convergence"
+                        : ceres_summary.termination_type == ceres::NO_CONVERGENCE ? "no_convergence"
+                        : ceres_summary.termination_type == ceres::USER_SUCCESS   ? "poses_settled"
+                                                                                  : "failure";
   if (summary.usable) {
     for (int i = 0; i < n_images; ++i) {
       if (observations[i] == 0) continue;

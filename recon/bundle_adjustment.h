@@ -19,14 +19,28 @@ struct BundleAdjustmentOptions {
   bool refine_focal = false;
   bool refine_principal_point = false;
   bool refine_distortion = false;           // only the coefficients the camera model has
-  std::string linear_solver = "sparse_schur";  // or "sparse_normal_cholesky" (both SuiteSparse)
+  // "auto": sparse_schur up to `auto_iterative_images` adjusted images, iterative_schur above
+  // (docs/recon.md, "Scaling"); or "sparse_schur", "sparse_normal_cholesky" (both SuiteSparse),
+  // "iterative_schur" (conjugate gradients on the implicit Schur complement).
+  std::string linear_solver = "auto";
+  std::string preconditioner = "schur_jacobi";  // of iterative_schur: "schur_jacobi" or "cluster_jacobi"
+  int auto_iterative_images = 200;
   int max_iterations = 50;
   double function_tolerance = 1e-6;
+  // Stop once an accepted step moves no camera centre by more than this share of
+  // prior_position_sigma and no rotation by more than this share of prior_rotation_sigma_deg
+  // (0: only Ceres' own tolerances and max_iterations; not applied when intrinsics are refined).
+  double pose_tolerance = 1e-3;
   void Check() const;  // throws InputError naming the field
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(BundleAdjustmentOptions, loss, loss_scale, prior_position_sigma,
                                                 prior_rotation_sigma_deg, refine_focal, refine_principal_point,
-                                                refine_distortion, linear_solver, max_iterations, function_tolerance)
+                                                refine_distortion, linear_solver, preconditioner,
+                                                auto_iterative_images, max_iterations, function_tolerance,
+                                                pose_tolerance)
+
+// The linear solver BundleAdjust uses for `images` adjusted images ("auto" resolved).
+std::string ChooseLinearSolver(const BundleAdjustmentOptions& options, int images);
 
 struct BundleAdjustmentSummary {
   bool usable = false;  // Ceres ended with a usable solution
@@ -37,13 +51,18 @@ struct BundleAdjustmentSummary {
   double initial_cost = 0.0;
   double final_cost = 0.0;
   double seconds = 0.0;
+  std::string solver;         // the linear solver used (with its preconditioner)
+  int linear_iterations = 0;  // conjugate-gradient steps over all iterations (iterative_schur)
+  std::string termination;    // why Ceres stopped: convergence, no_convergence (iteration cap), failure
   std::string report;  // Ceres' brief report
   nlohmann::json ToJson() const;
 };
 
-// Adjusts every non-excluded image with observations, every triangulated point and, when
-// asked, the camera. Excluded images and untriangulated points are left as they are.
-BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& options, Reconstruction& reconstruction);
+// Adjusts every non-excluded image with observations, every triangulated point (with
+// `use_points`, only those it marks) and, when asked, the camera. Excluded images and other
+// points are left as they are.
+BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& options, Reconstruction& reconstruction,
+                                     const std::vector<char>* use_points = nullptr);
 
 struct ReprojectionStats {
   int observations = 0;

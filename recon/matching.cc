@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <mutex>
 #include <numeric>
 #include <unordered_map>
 
@@ -11,6 +12,7 @@
 #include <opencv2/features2d.hpp>
 
 #include "core/error.h"
+#include "core/parallel.h"
 #include "core/stats.h"
 
 namespace mavis {
@@ -25,6 +27,13 @@ void MatchingOptions::Check() const {
   MAVIS_CHECK_INPUT(min_overlap >= 0 && min_overlap <= 1, "matching.min_overlap: {} is not in [0, 1]", min_overlap);
   MAVIS_CHECK_INPUT(max_pairs_per_image > 0, "matching.max_pairs_per_image: {} must be positive",
                     max_pairs_per_image);
+  MAVIS_CHECK_INPUT(min_pairs_per_image > 0, "matching.min_pairs_per_image: {} must be positive",
+                    min_pairs_per_image);
+  MAVIS_CHECK_INPUT(pair_budget >= 0, "matching.pair_budget: {} must not be negative", pair_budget);
+  MAVIS_CHECK_INPUT(target_parallax_deg >= 0 && target_parallax_deg < 90,
+                    "matching.target_parallax_deg: {} is not in [0, 90)", target_parallax_deg);
+  MAVIS_CHECK_INPUT(partner_spread >= 0 && partner_spread <= 2, "matching.partner_spread: {} is not in [0, 2]",
+                    partner_spread);
   MAVIS_CHECK_INPUT(ratio > 0 && ratio <= 1, "matching.ratio: {} is not in (0, 1]", ratio);
   MAVIS_CHECK_INPUT(epipolar_sigmas > 0, "matching.epipolar_sigmas: {} must be positive", epipolar_sigmas);
   MAVIS_CHECK_INPUT(ransac_threshold_px > 0, "matching.ransac_threshold_px: {} must be positive",
@@ -174,36 +183,85 @@ SceneDepth EstimateSceneDepth(const Reconstruction& rec, const std::vector<Eigen
   return out;
 }
 
+int PartnersPerImage(const MatchingOptions& o, int images) {
+  const int share = images > 0 ? (o.pair_budget + images - 1) / images : o.max_pairs_per_image;
+  // A configured maximum below the minimum wins (configs that cap the partners).
+  return std::min(o.max_pairs_per_image, std::max(o.min_pairs_per_image, share));
+}
+
 std::vector<std::pair<int, int>> SelectPairs(const MatchingOptions& o, const Reconstruction& rec) {
   o.Check();
   MAVIS_CHECK_INPUT(o.scene_depth > 0, "SelectPairs: matching.scene_depth must be resolved (> 0), got {}", o.scene_depth);
   const int n = static_cast<int>(rec.images.size());
   std::vector<std::vector<Eigen::Vector3d>> samples(n);
   std::vector<Eigen::Vector3d> centre(n), axis(n);
-  for (int i = 0; i < n; ++i) {
-    samples[i] = FrustumSamples(o, rec.camera, rec.images[i].cam_from_world);
-    centre[i] = rec.Centre(i);
-    axis[i] = rec.images[i].cam_from_world.rotation.conjugate() * Eigen::Vector3d::UnitZ();
-  }
-  const double min_cos = std::cos(o.max_view_angle_deg * M_PI / 180.0);
-  std::vector<std::vector<std::pair<double, int>>> partners(n);
-  for (int i = 0; i < n; ++i) {
-    for (int j = i + 1; j < n; ++j) {
-      const double baseline = (centre[i] - centre[j]).norm();
-      if (baseline < o.min_baseline || baseline > o.max_baseline || axis[i].dot(axis[j]) < min_cos) continue;
-      const double overlap = std::min(Overlap(rec.camera, samples[i], rec.images[j].cam_from_world),
-                                      Overlap(rec.camera, samples[j], rec.images[i].cam_from_world));
-      if (overlap < o.min_overlap) continue;
-      partners[i].push_back({overlap, j});
-      partners[j].push_back({overlap, i});
+  ParallelFor(n, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      samples[i] = FrustumSamples(o, rec.camera, rec.images[i].cam_from_world);
+      centre[i] = rec.Centre(static_cast<int>(i));
+      axis[i] = rec.images[i].cam_from_world.rotation.conjugate() * Eigen::Vector3d::UnitZ();
     }
-  }
+  });
+  const double min_cos = std::cos(o.max_view_angle_deg * M_PI / 180.0);
+  const double target = o.target_parallax_deg * M_PI / 180.0;
+  const double max_turn = o.max_view_angle_deg * M_PI / 180.0 * (1.0 + 1e-9);
+  struct Candidate {
+    double score;
+    int partner;
+  };
+  // Every pair is scored once (the overlap test is the cost: n² / 2 pairs of 48 projections).
+  std::vector<std::vector<Candidate>> partners(n);
+  std::vector<std::mutex> locks(n);
+  ParallelFor(n, [&](std::size_t begin, std::size_t end) {
+    for (int i = static_cast<int>(begin); i < static_cast<int>(end); ++i) {
+      for (int j = i + 1; j < n; ++j) {
+        const double baseline = (centre[i] - centre[j]).norm();
+        if (baseline < o.min_baseline || baseline > o.max_baseline || axis[i].dot(axis[j]) < min_cos) continue;
+        const double overlap = std::min(Overlap(rec.camera, samples[i], rec.images[j].cam_from_world),
+                                        Overlap(rec.camera, samples[j], rec.images[i].cam_from_world));
+        if (overlap < o.min_overlap) continue;
+        // Parallax the baseline gives at the scene depth, and the turn between the optical axes:
+        // descriptors match worse, and repeated structure fools RANSAC more, the more it turns.
+        const double parallax = 2.0 * std::atan(baseline / (2.0 * o.scene_depth));
+        const double turn = std::acos(std::clamp(axis[i].dot(axis[j]), -1.0, 1.0));
+        const double score = overlap * (target > 0 ? std::min(1.0, parallax / target) : 1.0) *
+                             (1.0 - turn / max_turn);
+        {
+          std::lock_guard lock(locks[i]);
+          partners[i].push_back({score, j});
+        }
+        std::lock_guard lock(locks[j]);
+        partners[j].push_back({score, i});
+      }
+    }
+  }, 4);
   std::vector<std::pair<int, int>> pairs;
+  const auto cap = static_cast<std::size_t>(PartnersPerImage(o, n));
   for (int i = 0; i < n; ++i) {
-    auto& p = partners[i];
-    std::sort(p.begin(), p.end(), [](const auto& a, const auto& b) { return a.first > b.first || (a.first == b.first && a.second < b.second); });
-    if (static_cast<int>(p.size()) > o.max_pairs_per_image) p.resize(o.max_pairs_per_image);
-    for (const auto& [overlap, j] : p) pairs.emplace_back(std::min(i, j), std::max(i, j));
+    std::vector<Candidate>& p = partners[i];
+    std::sort(p.begin(), p.end(), [](const Candidate& a, const Candidate& b) {
+      return a.score > b.score || (a.score == b.score && a.partner < b.partner);
+    });
+    // Best score first among candidates spread apart: one that lies closer to a chosen partner
+    // than `spread` x its own baseline sees nearly what that partner sees, from nearly there.
+    // At partner_spread 1 the first pass keeps partners in directions ~60° or more apart (along
+    // the path, to the neighbouring pass or turn); the second, at half of it, spreads baselines
+    // along a direction; the last takes the rest by score alone.
+    std::vector<int> chosen;
+    std::vector<bool> taken(p.size(), false);
+    for (const double spread : {o.partner_spread, 0.5 * o.partner_spread, 0.0}) {
+      for (std::size_t k = 0; k < p.size() && chosen.size() < cap; ++k) {
+        if (taken[k]) continue;
+        const Eigen::Vector3d& c = centre[p[k].partner];
+        const double reach = spread * (c - centre[i]).norm();
+        bool covered = false;
+        for (int q : chosen) covered = covered || (c - centre[q]).norm() < reach;
+        if (covered) continue;
+        chosen.push_back(p[k].partner);
+        taken[k] = true;
+      }
+    }
+    for (int j : chosen) pairs.emplace_back(std::min(i, j), std::max(i, j));
   }
   std::sort(pairs.begin(), pairs.end());
   pairs.erase(std::unique(pairs.begin(), pairs.end()), pairs.end());

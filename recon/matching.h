@@ -21,7 +21,21 @@ struct MatchingOptions {
   // data (EstimateSceneDepth), falling back to kDefaultSceneDepth.
   double scene_depth = 0.0;
   double min_overlap = 0.25;         // fraction of one frustum's samples the other sees (both ways)
-  int max_pairs_per_image = 24;      // best-overlapping partners kept per image
+  // Partners each image chooses (SelectPairs): pair_budget / images, within
+  // [min_pairs_per_image, max_pairs_per_image]. Small captures get many partners (each is a
+  // distinct viewpoint, and matching them is cheap in all); from pair_budget / min_pairs_per_image
+  // images on, every image gets the minimum and the pairs grow linearly with the frames.
+  int max_pairs_per_image = 24;
+  int min_pairs_per_image = 4;
+  int pair_budget = 1500;
+  // deg; a partner's score is its overlap times min(1, parallax / target_parallax) times
+  // (1 - axis angle / max_view_angle), the parallax being the angle the baseline subtends at
+  // scene_depth: a neighbour a few cm away in a dense capture adds little over one further along.
+  double target_parallax_deg = 8.0;
+  // A candidate closer to an already chosen partner than this share of its own baseline is
+  // postponed: first pass at this share (1: partners in different directions), second at half
+  // of it (different baselines), then by score alone.
+  double partner_spread = 1.0;
   double ratio = 0.8;                // Lowe's ratio test
   double epipolar_sigmas = 3.0;      // Sampson gate in units of what the prior errors explain
   double ransac_threshold_px = 2.0;  // essential-matrix RANSAC on undistorted keypoints
@@ -29,8 +43,10 @@ struct MatchingOptions {
   void Check() const;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MatchingOptions, min_baseline, max_baseline, max_view_angle_deg,
-                                                scene_depth, min_overlap, max_pairs_per_image, ratio, epipolar_sigmas,
-                                                ransac_threshold_px, min_matches)
+                                                scene_depth, min_overlap, max_pairs_per_image, min_pairs_per_image,
+                                                pair_budget, target_parallax_deg,
+                                                partner_spread, ratio, epipolar_sigmas, ransac_threshold_px,
+                                                min_matches)
 
 inline constexpr double kDefaultSceneDepth = 2.5;  // m: what the defaults of metre-valued options assume
 
@@ -47,7 +63,13 @@ struct SceneDepth {
 SceneDepth EstimateSceneDepth(const Reconstruction& reconstruction, const std::vector<Eigen::Vector3d>& points,
                               double max_view_angle_deg);
 
-// Pairs (i < j) of images worth matching, judged from cam_from_world (scene_depth > 0).
+// Partners per image SelectPairs lets each of `images` images choose.
+int PartnersPerImage(const MatchingOptions& options, int images);
+
+// Pairs (i < j) of images worth matching, judged from cam_from_world (scene_depth > 0): every
+// image chooses at most PartnersPerImage partners (so at most that many pairs per image in
+// all), greedily by score among candidates spread apart (partner_spread), then by score alone.
+// Scoring is over all pairs (n² / 2 overlap tests, ~0.5 s for 1000 frames on 2 cores).
 std::vector<std::pair<int, int>> SelectPairs(const MatchingOptions& options, const Reconstruction& reconstruction);
 
 // Sampson distance (normalised image plane) of x2ᵀ E x1 for normalised rays x1, x2.

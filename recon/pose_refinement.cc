@@ -20,6 +20,8 @@ void PoseRefinementOptions::Check() const {
   MAVIS_CHECK_INPUT(min_observation_fraction >= 0 && min_observation_fraction < 1,
                     "refine.min_observation_fraction: {} is not in [0, 1)", min_observation_fraction);
   MAVIS_CHECK_INPUT(tolerance_sigmas > 0, "refine.tolerance_sigmas: {} must be positive", tolerance_sigmas);
+  MAVIS_CHECK_INPUT(max_observations_per_image >= 0, "refine.max_observations_per_image: {} must not be negative",
+                    max_observations_per_image);
 }
 
 nlohmann::json PoseRefinementResult::ToJson() const {
@@ -37,6 +39,30 @@ double PriorPixelGate(const PoseRefinementOptions& o, const Camera& camera) {
   const double rot = o.bundle_adjustment.prior_rotation_sigma_deg * M_PI / 180.0;
   // Two frames' errors add up; 2.5 sigma covers nearly all of them.
   return 2.5 * f * (rot + o.bundle_adjustment.prior_position_sigma / o.min_depth);
+}
+
+std::vector<char> SelectAdjustedPoints(const Reconstruction& rec, int per_image) {
+  std::vector<char> use(rec.points.size(), 0);
+  std::vector<int> order;
+  for (std::size_t p = 0; p < rec.points.size(); ++p) {
+    if (!rec.points[p].triangulated) continue;
+    use[p] = per_image == 0;
+    order.push_back(static_cast<int>(p));
+  }
+  if (per_image == 0) return use;
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    return rec.points[a].inliers.size() > rec.points[b].inliers.size();
+  });
+  std::vector<int> count(rec.images.size(), 0);
+  for (int p : order) {
+    const std::vector<TrackElement>& obs = rec.points[p].inliers;
+    bool needed = false;
+    for (const TrackElement& e : obs) needed = needed || (!rec.images[e.image].excluded && count[e.image] < per_image);
+    if (!needed) continue;
+    use[p] = 1;
+    for (const TrackElement& e : obs) ++count[e.image];
+  }
+  return use;
 }
 
 namespace {
@@ -122,6 +148,7 @@ PoseRefinementResult RefinePoses(const PoseRefinementOptions& o, Reconstruction&
   TriangulationOptions tri = o.triangulation;
   // Gates shrink to the final one; two more rounds at the final gate settle the inlier set.
   int final_rounds = 0;
+  bool subset = false;  // some adjustment used only part of the points
   std::vector<std::size_t> last_inliers;
   for (int round = 0; final_rounds < 2 && round < 20; ++round) {
     tri.max_reprojection_error = gate;
@@ -148,7 +175,14 @@ PoseRefinementResult RefinePoses(const PoseRefinementOptions& o, Reconstruction&
       continue;
     }
     last_inliers = std::move(inliers);
-    result.rounds.push_back(BundleAdjust(o.bundle_adjustment, rec));
+    const std::vector<char> use = SelectAdjustedPoints(rec, o.max_observations_per_image);
+    subset = subset || std::find(use.begin(), use.end(), 0) != use.end();
+    result.rounds.push_back(BundleAdjust(o.bundle_adjustment, rec, &use));
+    const BundleAdjustmentSummary& ba = result.rounds.back();
+    spdlog::info("refine round {}: bundle adjustment of {} images, {} points, {} observations ({}): {} iterations, "
+                 "cost {:.6g} -> {:.6g}, {:.1f} s{}",
+                 round, ba.images, ba.points, ba.residuals, ba.solver, ba.iterations, ba.initial_cost, ba.final_cost,
+                 ba.seconds, ba.termination == "no_convergence" ? " (iteration cap reached)" : "");
     if (!result.rounds.back().usable) {
       spdlog::warn("bundle adjustment gave no usable solution: {}", result.rounds.back().report);
       break;
@@ -157,6 +191,11 @@ PoseRefinementResult RefinePoses(const PoseRefinementOptions& o, Reconstruction&
     if (reverted > 0) spdlog::warn("{} frames moved beyond the prior tolerance and stay at their prior", reverted);
     gate = std::max(final_gate, gate * o.gate_shrink);
     if (gate == final_gate && reverted == 0) ++final_rounds;
+  }
+  if (subset && !result.rounds.empty() && result.rounds.back().usable) {
+    // The points the adjustment left out, with the final poses.
+    tri.max_reprojection_error = final_gate;
+    result.triangulation = TriangulatePoints(tri, rec);
   }
   FilterObservations(rec, final_gate);
   ExcludeWeak(o, rec);

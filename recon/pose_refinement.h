@@ -22,11 +22,22 @@ struct PoseRefinementOptions {
   int min_observations = 20;     // inlier observations a frame needs to be refined
   double min_observation_fraction = 0.1;  // ... and at least this share of the median frame's
   double tolerance_sigmas = 4.0; // a frame moving further from its prior than this many sigmas is reverted
+  // The adjustment uses the points with the longest tracks until every image has this many
+  // observations (0: every point). Frames carry ~2500 each, about the same at any frame rate, and
+  // the poses are limited by the priors' gauge long before by those; the other points are
+  // retriangulated with the final poses.
+  int max_observations_per_image = 800;
   void Check() const;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PoseRefinementOptions, triangulation, bundle_adjustment, min_depth,
                                                 gate_shrink, median_gate_factor, min_observations,
-                                                min_observation_fraction, tolerance_sigmas)
+                                                min_observation_fraction, tolerance_sigmas,
+                                                max_observations_per_image)
+
+// The points the adjustment uses (1) among the triangulated ones:
+// longest tracks first, each taken while one of its images has fewer than `per_image`
+// observations (0: every triangulated point).
+std::vector<char> SelectAdjustedPoints(const Reconstruction& reconstruction, int per_image);
 
 struct PoseRefinementResult {
   std::vector<BundleAdjustmentSummary> rounds;

@@ -63,6 +63,11 @@ nlohmann::json LogRow(const std::string& name, const std::filesystem::path& log,
   MAVIS_CHECK_INPUT(m.contains("accuracy"), "{}: the log has no poses_gt.tum to measure against", log.string());
   return {{"name", name},
           {"log", std::filesystem::absolute(log).string()},
+          {"options", nlohmann::json(options)},
+          {"candidate_pairs", m["candidate_pairs"]},
+          {"verified_pairs", m["verified_pairs"]},
+          {"refined_aligned", m["accuracy"].value("refined_aligned", nlohmann::json())},
+          {"rounds", m["refinement"]["rounds"]},
           {"images", m["kept_by_triage"]},
           {"refined_images", m["refined"]},
           {"points", m["points"]},
@@ -83,6 +88,7 @@ int main(int argc, char** argv) {
   RefineOptions refine;
   std::string out = "benchmarks/results/recon.json", log, keep, name, refine_out;
   bool verbose = false;
+  std::string options_json;
   app.add_option("--rings", scene_options.rings);
   app.add_option("--cameras-per-ring", scene_options.cameras_per_ring);
   app.add_option("--points", scene_options.num_points);
@@ -94,8 +100,17 @@ int main(int argc, char** argv) {
   app.add_option("--name", name, "Row name for --log (default mavis_<log folder name>)");
   app.add_option("--refine-out", refine_out, "Where the refine stage writes for --log (default: a temp folder)");
   app.add_option("--out", out, "JSON file; rows of the same name are replaced, others kept");
+  app.add_option("--options", options_json,
+                 "RefineOptions as JSON, merged over the defaults, e.g. '{\"matching\": {\"max_pairs_per_image\": 4}}'");
   app.add_flag("-v", verbose);
   CLI11_PARSE(app, argc, argv);
+  if (!options_json.empty()) {
+    nlohmann::json merged = refine;
+    const nlohmann::json given = nlohmann::json::parse(options_json, nullptr, false);
+    MAVIS_CHECK_INPUT(given.is_object(), "--options: '{}' is not a JSON object", options_json);
+    merged.merge_patch(given);
+    refine = merged.get<RefineOptions>();
+  }
   if (verbose) spdlog::set_level(spdlog::level::debug);
 
   const std::string load_start = LoadAverage();

@@ -1,7 +1,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <tuple>
 
+#include "core/error.h"
 
 #include "recon/cost_functions.h"
 #include "recon/pose_refinement.h"
@@ -143,6 +145,108 @@ TEST(BundleAdjustment, RefinesFocalAndDistortion) {
   EXPECT_NEAR(rec.camera.params[4], o.camera.params[4], 5e-3);
   EXPECT_EQ(rec.camera.params[2], o.camera.params[2]);  // the principal point stayed fixed
   EXPECT_LT(result.reprojection.mean, 0.5);
+}
+
+TEST(BundleAdjustment, AutoPicksTheSolverBySizeAndChecksItsOptions) {
+  BundleAdjustmentOptions o;
+  EXPECT_EQ(o.linear_solver, "auto");
+  EXPECT_EQ(ChooseLinearSolver(o, o.auto_iterative_images), "sparse_schur");
+  EXPECT_EQ(ChooseLinearSolver(o, o.auto_iterative_images + 1), "iterative_schur");
+  o.linear_solver = "sparse_normal_cholesky";
+  EXPECT_EQ(ChooseLinearSolver(o, 100000), "sparse_normal_cholesky");
+  o.linear_solver = "dense_qr";
+  EXPECT_THROW(o.Check(), InputError);
+  o.linear_solver = "iterative_schur";
+  o.preconditioner = "jacobi";
+  EXPECT_THROW(o.Check(), InputError);
+  o.preconditioner = "cluster_jacobi";
+  EXPECT_NO_THROW(o.Check());
+}
+
+// The solvers auto chooses between (and cluster_jacobi) reach the same poses; the pose tolerance
+// stops each round once the poses settle, long before Ceres' function tolerance would.
+TEST(BundleAdjustment, IterativeSchurAgreesWithSparseSchur) {
+  SyntheticSceneOptions o;
+  o.rings = 3;
+  o.cameras_per_ring = 30;
+  o.num_points = 800;
+  o.num_floor_points = 800;
+  std::vector<std::vector<Rigid3d>> poses;
+  std::vector<int> iterations;
+  for (const auto& [solver, preconditioner, tolerance] :
+       {std::tuple<const char*, const char*, double>{"sparse_schur", "schur_jacobi", 0.0},
+        {"sparse_schur", "schur_jacobi", 1e-3},
+        {"iterative_schur", "schur_jacobi", 1e-3},
+        {"iterative_schur", "cluster_jacobi", 1e-3}}) {
+    SyntheticScene scene = MakeSyntheticScene(o);
+    PoseRefinementOptions options;
+    options.bundle_adjustment.linear_solver = solver;
+    options.bundle_adjustment.preconditioner = preconditioner;
+    options.bundle_adjustment.pose_tolerance = tolerance;
+    const PoseRefinementResult result = RefinePoses(options, scene.reconstruction);
+    const PoseErrors e = Errors(scene.reconstruction, scene.true_cam_from_world, false);
+    int its = 0;
+    for (const BundleAdjustmentSummary& r : result.rounds) {
+      its += r.iterations;
+      EXPECT_TRUE(r.usable);
+      EXPECT_EQ(r.solver.rfind(solver, 0), 0u) << r.solver;
+      if (tolerance > 0) EXPECT_NE(r.termination, "failure");
+    }
+    std::printf("%s/%s, pose tolerance %g: %d iterations in %zu rounds, median %.4f m %.3f deg\n", solver,
+                preconditioner, tolerance, its, result.rounds.size(), e.median_m, e.median_deg);
+    EXPECT_EQ(result.unrefined, 0);
+    EXPECT_LT(e.median_m, 0.01);
+    EXPECT_LT(e.median_deg, 0.15);
+    std::vector<Rigid3d> p;
+    for (const RefineImage& im : scene.reconstruction.images) p.push_back(im.cam_from_world);
+    poses.push_back(std::move(p));
+    iterations.push_back(its);
+  }
+  EXPECT_LE(iterations[1], iterations[0]);
+  for (std::size_t k = 1; k < poses.size(); ++k) {
+    double move = 0, turn = 0;
+    for (std::size_t i = 0; i < poses[0].size(); ++i) {
+      move = std::max(move, (poses[k][i].Inverse().translation - poses[0][i].Inverse().translation).norm());
+      turn = std::max(turn, RotationAngleDeg(poses[k][i].rotation, poses[0][i].rotation));
+    }
+    std::printf("run %zu: at most %.3f mm / %.4f deg from the converged sparse_schur run\n", k, 1e3 * move, turn);
+    EXPECT_LT(move, 5e-4);
+    EXPECT_LT(turn, 5e-3);
+  }
+}
+
+TEST(PoseRefinement, AdjustedPointsCoverEveryImage) {
+  SyntheticSceneOptions o;
+  o.rings = 2;
+  o.cameras_per_ring = 24;
+  o.num_points = 1500;
+  o.num_floor_points = 500;
+  o.position_noise = 0;
+  o.rotation_noise_deg = 0;
+  SyntheticScene scene = MakeSyntheticScene(o);
+  Reconstruction& rec = scene.reconstruction;
+  UndistortKeypoints(rec);
+  TriangulatePoints(TriangulationOptions(), rec);
+  std::vector<int> all(rec.images.size(), 0), kept(rec.images.size(), 0);
+  const std::vector<char> use = SelectAdjustedPoints(rec, 100);
+  const std::vector<char> every = SelectAdjustedPoints(rec, 0);
+  int used = 0, triangulated = 0;
+  for (std::size_t p = 0; p < rec.points.size(); ++p) {
+    EXPECT_EQ(every[p], rec.points[p].triangulated ? 1 : 0);
+    if (!rec.points[p].triangulated) {
+      EXPECT_EQ(use[p], 0);
+      continue;
+    }
+    ++triangulated;
+    used += use[p];
+    for (const TrackElement& e : rec.points[p].inliers) {
+      ++all[e.image];
+      kept[e.image] += use[p];
+    }
+  }
+  std::printf("%d of %d points adjusted\n", used, triangulated);
+  EXPECT_LT(used, triangulated);
+  for (std::size_t i = 0; i < rec.images.size(); ++i) EXPECT_GE(kept[i], std::min(100, all[i])) << i;
 }
 
 TEST(PoseRefinement, FramesMovedBeyondTheToleranceStayAtTheirPrior) {

@@ -77,6 +77,81 @@ TEST(GuidedMatching, SymmetricColumnGhostPoseIsRejected) {
   EXPECT_GT(consistent(near), 0.95);
 }
 
+// Poses of a two-ring orbit with `per_ring` cameras per ring (true poses; no keypoints).
+Reconstruction OrbitPoses(int per_ring) {
+  SyntheticSceneOptions o;
+  o.rings = 2;
+  o.cameras_per_ring = per_ring;
+  Reconstruction rec;
+  rec.camera = o.camera;
+  for (int i = 0; i < o.rings * per_ring; ++i) {
+    RefineImage im;
+    im.frame_id = i;
+    im.cam_from_world = SyntheticOrbitPose(o, i);
+    im.prior_cam_from_world = im.cam_from_world;
+    rec.images.push_back(im);
+  }
+  return rec;
+}
+
+// The 906-frame orbit got 11 713 candidate pairs, most to the nearest frames: pairs
+// must stay within max_pairs_per_image per image at any frame rate, and reach out to
+// neighbours with parallax (along the orbit and to the other ring), not only the next frames.
+TEST(PairSelection, BoundedPerImageSpreadOverBaselinesAndLinearInTheFrames) {
+  MatchingOptions options;
+  options.scene_depth = 3.0;  // the orbit radius
+  std::vector<double> per_image, median_baseline, cross_ring;
+  for (int per_ring : {40, 400}) {
+    const Reconstruction rec = OrbitPoses(per_ring);
+    const auto pairs = SelectPairs(options, rec);
+    const int n = static_cast<int>(rec.images.size());
+    ASSERT_FALSE(pairs.empty());
+    EXPECT_LE(static_cast<int>(pairs.size()), PartnersPerImage(options, n) * n);
+    std::vector<int> degree(n, 0);
+    std::vector<double> baselines;
+    int across = 0;
+    for (const auto& [a, b] : pairs) {
+      ASSERT_LT(a, b);
+      ++degree[a], ++degree[b];
+      baselines.push_back((rec.Centre(a) - rec.Centre(b)).norm());
+      across += (a < per_ring) != (b < per_ring);
+    }
+    EXPECT_GE(*std::min_element(degree.begin(), degree.end()), 1) << "an image without a partner";
+    std::sort(baselines.begin(), baselines.end());
+    per_image.push_back(static_cast<double>(pairs.size()) / n);
+    median_baseline.push_back(baselines[baselines.size() / 2]);
+    cross_ring.push_back(static_cast<double>(across) / pairs.size());
+    std::printf("%d frames: %zu pairs (%.2f per frame), median baseline %.3f m, %.0f%% across the rings\n", n,
+                pairs.size(), per_image.back(), median_baseline.back(), 100 * cross_ring.back());
+  }
+  // Ten times the frames: the small capture spends the pair budget (19 partners each), the
+  // large one gets the minimum (4), partners still as far away (the nearest frame of the dense
+  // orbit is 4.7 cm off; the target parallax, 8°, is 0.42 m at 3 m).
+  EXPECT_EQ(PartnersPerImage(options, 80), 19);
+  EXPECT_EQ(PartnersPerImage(options, 800), options.min_pairs_per_image);
+  EXPECT_LE(per_image[1], options.min_pairs_per_image);
+  EXPECT_LT(per_image[1], per_image[0]);
+  EXPECT_GT(median_baseline[1], 0.3);
+  EXPECT_GT(cross_ring[1], 0.15);
+
+  // A configured maximum caps the partners (e.g. 6 in a batch config).
+  MatchingOptions capped = options;
+  capped.max_pairs_per_image = 3;
+  EXPECT_EQ(PartnersPerImage(capped, 80), 3);
+  EXPECT_EQ(PartnersPerImage(capped, 800), 3);
+
+  // Without the parallax target and the spread, the dense orbit's partners are its next frames.
+  options.target_parallax_deg = 0;
+  options.partner_spread = 0;
+  const Reconstruction dense = OrbitPoses(400);
+  const auto nearest = SelectPairs(options, dense);
+  std::vector<double> baselines;
+  for (const auto& [a, b] : nearest) baselines.push_back((dense.Centre(a) - dense.Centre(b)).norm());
+  std::sort(baselines.begin(), baselines.end());
+  std::printf("nearest only: median baseline %.3f m\n", baselines[baselines.size() / 2]);
+  EXPECT_LT(baselines[baselines.size() / 2], 0.15);
+}
+
 TEST(SceneDepth, FromSparsePointsElseFromConvergingOpticalAxesElseTheDefault) {
   SyntheticSceneOptions o;
   o.position_noise = 0;
