@@ -12,6 +12,8 @@ DEBIAN_PACKAGES = g++ cmake make ccache pkg-config \
   libopencv-dev libpng-dev libjpeg-dev libceres-dev libsuitesparse-dev libembree-dev libpcl-dev \
   libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri \
   libgtest-dev libgmock-dev libbenchmark-dev
+# A one-node Slurm for the tests labelled slurm (scripts/slurm-local).
+SLURM_PACKAGES = slurmctld slurmd slurm-client munge
 # Peers the benchmarks compare against (not needed for build or tests).
 BENCH_PACKAGES = libompl-dev colmap python3-numpy python3-scipy python3-pil python3-opencv python3-torch
 
@@ -20,7 +22,7 @@ BENCH_PACKAGES = libompl-dev colmap python3-numpy python3-scipy python3-pil pyth
 all: build
 
 deps:
-	@scripts/ensure-packages $(DEBIAN_PACKAGES)
+	@scripts/ensure-packages $(DEBIAN_PACKAGES) $(SLURM_PACKAGES)
 
 bench-deps:
 	@scripts/ensure-packages $(BENCH_PACKAGES)

@@ -272,6 +272,9 @@ int main(int argc, char** argv) {
   } catch (const mavis::InputError& e) {
     PrintError("error", e.what());
     return 2;
+  } catch (const mavis::ExternalError& e) {
+    PrintError("error", e.what());
+    return 1;
   } catch (const std::exception& e) {
     PrintError("internal error", e.what());
     return 1;

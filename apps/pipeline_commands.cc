@@ -6,6 +6,7 @@
 #include <iostream>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
 
 #include "apps/command.h"
@@ -33,6 +34,7 @@ struct RunArgs {
   int parallel_stages = 0;
   bool ignore_code_changes = false;
   SlurmOptions slurm;
+  std::vector<std::string> slurm_stage_cpus;  // parsed into slurm.cpus_by_type
 };
 
 void AddRunOptions(CLI::App* cmd, RunArgs& args, const std::string& default_work) {
@@ -51,6 +53,23 @@ void AddRunOptions(CLI::App* cmd, RunArgs& args, const std::string& default_work
   cmd->add_option("--slurm-partition", args.slurm.partition, "Slurm partition (default: the cluster's)");
   cmd->add_option("--slurm-cpus", args.slurm.cpus_per_task, "CPUs per Slurm stage job")->capture_default_str();
   cmd->add_option("--slurm-time", args.slurm.time_limit, "Time limit per Slurm stage job")->capture_default_str();
+  cmd->add_option("--slurm-mem", args.slurm.memory, "Memory per Slurm stage job, e.g. 16G (default: the cluster's)");
+  cmd->add_option("--slurm-stage-cpus", args.slurm_stage_cpus,
+                  "CPUs by stage type, e.g. splat=16,triage=1 (default splat=8,refine=4,fly=4; other types "
+                  "--slurm-cpus; capped at the largest node)")
+      ->delimiter(',')
+      ->each([&args](const std::string& entry) {
+        const std::size_t eq = entry.find('=');
+        int cpus = 0;
+        const bool number = eq != std::string::npos && eq + 1 < entry.size() &&
+                            entry.find_first_not_of("0123456789", eq + 1) == std::string::npos &&
+                            (cpus = std::atoi(entry.c_str() + eq + 1)) > 0;
+        if (eq == 0 || !number) throw CLI::ValidationError("'" + entry + "' is not TYPE=CPUS");
+        args.slurm.cpus_by_type[entry.substr(0, eq)] = cpus;
+      });
+  cmd->add_option("--slurm-poll", args.slurm.poll_seconds, "Seconds between job-state queries")->capture_default_str();
+  cmd->add_flag("--slurm-allow-local-work", args.slurm.allow_local_work,
+                "Submit although --work is on a node-local file system of a multi-node partition");
 }
 
 void RunConfig(const nlohmann::json& config, const fs::path& config_dir, const RunArgs& args) {
@@ -61,6 +80,11 @@ void RunConfig(const nlohmann::json& config, const fs::path& config_dir, const R
   options.mavis_binary = SelfPath();
   options.ignore_code_changes = args.ignore_code_changes;
   RegisterBuiltinStages();
+  for (const auto& [type, cpus] : args.slurm.cpus_by_type) {
+    const std::vector<std::string> known = StageTypeNames();
+    MAVIS_CHECK_INPUT(std::find(known.begin(), known.end(), type) != known.end(),
+                      "--slurm-stage-cpus: '{}' is not a stage type ({})", type, fmt::join(known, ", "));
+  }
   // A config rejected here leaves nothing behind, not even the work folder and its lock.
   CheckBatchOptions(NormalizeBatchConfig(config, config_dir));
   WorkLock lock(options.work);

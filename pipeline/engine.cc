@@ -389,6 +389,7 @@ std::vector<StageOutcome> RunStages(const std::vector<StageSpec>& specs, const R
     const bool force = redo.at(spec.id);
     Executor::Job job;
     job.id = spec.id;
+    job.type = spec.type;
     for (const auto& [name, dep] : spec.deps) job.after.push_back(dep);
     job.run = [&options, &keys, spec, force] {
       ExecuteStage(options.work, spec, keys.key.at(spec.id), keys.input.at(spec.id), keys.key, force);

@@ -23,6 +23,7 @@ class Executor {
     std::vector<std::string> after;  // ids of jobs that must succeed first
     std::function<void()> run;
     std::vector<std::string> command;
+    std::string type;  // the stage type, for executors that size resources by it
   };
   virtual ~Executor() = default;
   // Runs every job whose dependencies succeed; then rethrows the first failure, if any.
