@@ -12,7 +12,8 @@ set(FOLDER_UNITS core datasets capture quality recon splatting
 # The stage wrappers and option parsing: part of every stage's identity, own files only (they
 # include every module, so their include closure would be everything).
 set(UNIT_pipeline/stages_FILES pipeline/stages.cc pipeline/options.cc pipeline/options.h)
-set(UNIT_pipeline/report_FILES pipeline/report.cc pipeline/report.h)
+# The report writes the viewer pages with the bundled viewer script (web/).
+set(UNIT_pipeline/report_FILES pipeline/report.cc pipeline/report.h web/dist/viewer.js)
 set(FILE_UNITS pipeline/stages pipeline/report)
 set(NO_SCAN pipeline/stages)
 

@@ -1,4 +1,5 @@
-// SHA-256 content hashes (OpenSSL) for cache keys and file identity.
+// SHA-256 content hashes (OpenSSL) for cache keys and file identity, and base64 (OpenSSL) for
+// bytes embedded in text files.
 #pragma once
 
 #include <filesystem>
@@ -26,5 +27,8 @@ class Sha256 {
 std::string Sha256Hex(std::string_view bytes);
 // Hash of a file's bytes; of a folder, of its sorted relative paths and file hashes.
 std::string Sha256OfPath(const std::filesystem::path& path);
+
+// Standard base64 (RFC 4648, with padding, no line breaks).
+std::string Base64(std::string_view bytes);
 
 }  // namespace mavis

@@ -1,20 +1,37 @@
 #include "pipeline/report.h"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <string>
+#include <tuple>
+#include <vector>
 
+#include <Eigen/Geometry>
 #include <fmt/format.h>
 
+#include "core/error.h"
+#include "core/hash.h"
 #include "core/fs.h"
 #include "core/markup.h"
+#include "splatting/gaussians.h"
+#include "splatting/sh.h"
 
 namespace mavis {
 namespace {
 namespace fs = std::filesystem;
 
 std::string FormatValue(const nlohmann::json& v) {
+  if (v.is_null()) return "—";
   if (v.is_number_float()) return fmt::format("{:.4g}", v.get<double>());
-  if (v.is_string()) return EscapeMarkup(v.get<std::string>());
+  // Absolute paths (the log, the site) by their last component: the report is read elsewhere.
+  if (v.is_string()) {
+    const std::string text = v.get<std::string>();
+    return EscapeMarkup(!text.empty() && text[0] == '/' ? fs::path(text).filename().string() : text);
+  }
   return EscapeMarkup(v.dump());
 }
 
@@ -74,48 +91,271 @@ std::string FlightTable(const std::string& id, const nlohmann::json& flight) {
                      FormatValue(flight.value("duration", nlohmann::json())), rows);
 }
 
+// The antimatter15 .splat layout Spark reads: float32 x y z, float32 scale (not log) x3, uint8
+// r g b a, uint8 quaternion w x y z as round(q * 128 + 128).
+std::string SplatBytes(const Gaussians& g) {
+  const auto byte = [](double v) { return static_cast<unsigned char>(std::clamp(std::lround(v), 0L, 255L)); };
+  std::string out;
+  for (std::size_t i = 0; i < g.size(); ++i) {
+    const double alpha = 1.0 / (1.0 + std::exp(-double(g.opacities[i])));
+    if (alpha < 1.0 / 255) continue;
+    char row[32];
+    float f[6];
+    for (int k = 0; k < 3; ++k) f[k] = g.means[3 * i + k], f[3 + k] = std::exp(g.log_scales[3 * i + k]);
+    std::memcpy(row, f, sizeof(f));
+    for (int k = 0; k < 3; ++k) row[24 + k] = byte(255 * (0.5 + sh::kC0 * g.sh_dc[3 * i + k]));
+    row[27] = byte(255 * alpha);
+    const float* q = &g.rotations[4 * i];
+    const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+    for (int k = 0; k < 4; ++k) row[28 + k] = byte(norm > 0 ? q[k] / norm * 128 + 128 : (k == 0 ? 255 : 128));
+    out.append(row, sizeof(row));
+  }
+  return out;
+}
+
+// The 5th to 95th percentile box of the means: its centre and half diagonal frame the model.
+std::pair<Eigen::Vector3d, double> Framing(const Gaussians& g) {
+  Eigen::Vector3d lo, hi;
+  for (int axis = 0; axis < 3; ++axis) {
+    std::vector<float> v(g.size());
+    for (std::size_t i = 0; i < g.size(); ++i) v[i] = g.means[3 * i + axis];
+    const auto at = [&](double q) {
+      auto it = v.begin() + static_cast<std::ptrdiff_t>(q * (v.size() - 1));
+      std::nth_element(v.begin(), it, v.end());
+      return double(*it);
+    };
+    lo[axis] = at(0.05), hi[axis] = at(0.95);
+  }
+  return {(lo + hi) / 2, std::max((hi - lo).norm() / 2, 1e-3)};
+}
+
+// The train and test views of a refine view set as the viewer takes them.
+nlohmann::json ViewerViews(const fs::path& file) {
+  const nlohmann::json doc = nlohmann::json::parse(ReadTextFile(file), nullptr, false);
+  MAVIS_CHECK_INPUT(doc.is_object() && doc.contains("camera") && doc.contains("train"),
+                    "{}: not a view set (expected keys camera, train, test)", file.string());
+  nlohmann::json views = nlohmann::json::array();
+  try {
+    const nlohmann::json& camera = doc["camera"];
+    const std::vector<double> params = camera["params"].get<std::vector<double>>();
+    MAVIS_CHECK_INPUT(params.size() >= 2 && params[0] > 0 && params[1] > 0, "{}: camera.params needs fx, fy > 0",
+                      file.string());
+    for (const char* split : {"train", "test"}) {
+      for (const nlohmann::json& v : doc.value(split, nlohmann::json::array())) {
+        const std::vector<double> p = v.at("world_from_cam").get<std::vector<double>>();
+        MAVIS_CHECK_INPUT(p.size() == 7, "{}: {} frame {}: world_from_cam needs 7 values", file.string(), split,
+                          v.value("frame", -1));
+        const Eigen::Matrix3d r = Eigen::Quaterniond(p[6], p[3], p[4], p[5]).normalized().toRotationMatrix();
+        std::vector<double> rotation;
+        for (int row = 0; row < 3; ++row)
+          for (int col = 0; col < 3; ++col) rotation.push_back(r(row, col));
+        views.push_back({{"name", fmt::format("{} {}", split, v.value("image", std::to_string(v.value("frame", -1))))},
+                         {"position", {p[0], p[1], p[2]}},
+                         {"rotation", rotation},
+                         {"fx", params[0]},
+                         {"fy", params[1]},
+                         {"width", camera.at("width").get<int>()},
+                         {"height", camera.at("height").get<int>()}});
+      }
+    }
+  } catch (const nlohmann::json::exception& e) {
+    ThrowInput("{}: {}", file.string(), e.what());
+  }
+  return views;
+}
+
 }  // namespace
 
 nlohmann::json RunReportStage(const StageContext& ctx) {
-  std::string rows, figures, flights;
-  int stages = 0;
-  double seconds = 0;
+  struct Result {
+    std::string id, type;
+    fs::path dir;
+    nlohmann::json manifest;
+  };
+  std::vector<Result> results;
   for (const auto& [id, dir] : ctx.inputs) {
-    const nlohmann::json manifest = nlohmann::json::parse(ReadTextFile(dir / "manifest.json"));
-    const double s = manifest["timings"].value("seconds", 0.0);
-    seconds += s;
-    ++stages;
-    rows += fmt::format("<tr><td>{}</td><td><code>{}</code></td><td>{:.1f}</td><td>{}</td></tr>\n", EscapeMarkup(id),
-                        manifest.value("key", "").substr(0, 12), s, MetricsCell(manifest["metrics"]));
-    std::string prefix = id + "_";
-    std::replace(prefix.begin(), prefix.end(), '/', '_');
+    nlohmann::json manifest = nlohmann::json::parse(ReadTextFile(dir / "manifest.json"));
     const std::string type = manifest.value("type", "");
-    if (type == "fly") flights += FlightTable(id, manifest["metrics"]);
-    std::vector<std::string> images;
-    if (type == "triage") images = CopyFigures(dir, ".svg", 1, ctx.out_dir, prefix);
-    if (type == "splat") images = CopyFigures(dir / "renders", ".png", 3, ctx.out_dir, prefix);
-    if (!images.empty()) {
-      figures += fmt::format("<h3>{}</h3>\n<div class=figs>", EscapeMarkup(id));
-      for (const auto& img : images) figures += fmt::format("<img src=\"{}\" alt=\"{}\">", img, EscapeMarkup(img));
-      figures += "</div>\n";
+    results.push_back({id, type, dir, std::move(manifest)});
+  }
+  // Pipeline order (DESIGN.md), then ids with the shorter first: splat/9 before splat/10.
+  static const std::vector<std::string> kOrder = {"site",    "survey", "segment", "plan", "fly",
+                                                  "capture", "triage", "refine",  "splat"};
+  const auto rank = [&](const Result& r) {
+    return std::make_tuple(std::find(kOrder.begin(), kOrder.end(), r.type) - kOrder.begin(), r.id.size(), r.id);
+  };
+  std::sort(results.begin(), results.end(), [&](const Result& a, const Result& b) { return rank(a) < rank(b); });
+
+  std::string summary, rows, figures, flights, models;
+  double seconds = 0;
+  int modelled = 0;
+  for (const Result& r : results) {
+    const nlohmann::json& metrics = r.manifest["metrics"];
+    const auto metric = [&](const char* key) { return FormatValue(metrics.value(key, nlohmann::json())); };
+    const double s = r.manifest["timings"].value("seconds", 0.0);
+    seconds += s;
+    rows += fmt::format("<tr><td>{}</td><td><code>{}</code></td><td>{:.1f}</td><td>{}</td></tr>\n", EscapeMarkup(r.id),
+                        EscapeMarkup(r.manifest.value("key", "").substr(0, 12)), s, MetricsCell(metrics));
+    std::string prefix = r.id + "_";
+    std::replace(prefix.begin(), prefix.end(), '/', '_');
+    if (r.type == "segment" && metrics.contains("instances") && metrics["instances"].is_object()) {
+      std::string found;
+      for (const auto& [cls, n] : metrics["instances"].items()) {
+        found += fmt::format("{}{} {}", found.empty() ? "" : ", ", FormatValue(n), EscapeMarkup(cls));
+      }
+      summary += fmt::format("<li>segmented: {}</li>\n", found);
     }
+    if (r.type == "fly") {
+      flights += FlightTable(r.id, metrics);
+      summary += fmt::format("<li>flight: {} collisions, {} s flown</li>\n", metric("collisions"), metric("duration"));
+    }
+    if (r.type == "triage") {
+      summary += fmt::format("<li>{}: {} of {} frames kept</li>\n", EscapeMarkup(r.id), metric("kept"), metric("frames"));
+    }
+    std::vector<std::string> images;
+    if (r.type == "triage") images = CopyFigures(r.dir, ".svg", 1, ctx.out_dir, prefix);
+    if (r.type == "splat") images = CopyFigures(r.dir / "renders", ".png", 3, ctx.out_dir, prefix);
+    std::string imgs;
+    for (const auto& img : images) imgs += fmt::format("<img src=\"{0}\" alt=\"{0}\">", EscapeMarkup(img));
+    if (r.type != "splat") {
+      if (!imgs.empty()) figures += fmt::format("<h3>{}</h3>\n<div class=figs>{}</div>\n", EscapeMarkup(r.id), imgs);
+      continue;
+    }
+    // A viewer page per model, in viewer/<instance>/ beside the shared script in viewer/assets/.
+    const nlohmann::json instance = r.manifest["parameters"].value("instance", nlohmann::json::object());
+    const std::string name =
+        instance.contains("id") ? std::to_string(instance["id"].get<int>()) : prefix.substr(0, prefix.size() - 1);
+    ViewerOptions viewer;
+    viewer.title = "instance " + name;
+    if (instance.contains("class")) viewer.title += " (" + instance["class"].get<std::string>() + ")";
+    viewer.views = ViewSetOfModel(r.dir / "model.ply");
+    viewer.assets = "../assets";
+    if (modelled++ == 0) CopyViewerAssets(ctx.out_dir / "viewer" / "assets");
+    WriteViewerPage(r.dir / "model.ply", ctx.out_dir / "viewer" / name, viewer);
+    const std::string anchor = EscapeMarkup(name), title = EscapeMarkup(viewer.title);
+    const std::string page = fmt::format("viewer/{}/index.html", anchor);
+    summary += fmt::format("<li><a href=\"#model-{}\">{}</a>: PSNR {} dB, SSIM {} on {} held-out views, {} Gaussians</li>\n",
+                           anchor, title, metric("psnr"), metric("ssim"), metric("test_views"), metric("gaussians"));
+    models += fmt::format(
+        "<h3 id=\"model-{0}\">{1}</h3>\n<iframe class=viewer src=\"{2}\" loading=\"lazy\" title=\"viewer of {1}\"></iframe>\n"
+        "<p><a href=\"{2}\">open the viewer alone</a> (drag to orbit, right-drag to pan, wheel to zoom)</p>\n",
+        anchor, title, page);
+    if (!imgs.empty()) models += "<p>Held-out views, render | truth:</p>\n<div class=figs>" + imgs + "</div>\n";
   }
   const std::string html = fmt::format(R"(<!doctype html>
 <html><head><meta charset="utf-8"><title>mavis report</title>
 <style>body{{font-family:sans-serif;margin:2em;max-width:90em}}table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:4px 8px;vertical-align:top;text-align:left}}.m{{white-space:nowrap;margin-right:1em}}
-.figs img{{max-width:48%;margin:4px;border:1px solid #ddd}}</style></head>
+.figs img{{max-width:48%;margin:4px;border:1px solid #ddd}}
+iframe.viewer{{width:100%;height:36em;border:1px solid #ccc}}</style></head>
 <body><h1>mavis batch report</h1>
-<p>{} stages, {:.1f} s of stage time. Every stage's folder holds its manifest.json with parameters, input keys and outputs.</p>
+<h2>Summary</h2>
+<ul>
+{}<li>{} stages, {:.1f} s of stage time</li>
+</ul>
+{}{}{}<h2>Stages</h2>
+<p>In pipeline order. Every stage's folder holds its manifest.json with parameters, input keys and outputs.</p>
 <table><tr><th>stage</th><th>key</th><th>seconds</th><th>metrics</th></tr>
 {}</table>
-{}<h2>Figures</h2>
-{}</body></html>
+</body></html>
 )",
-                                       stages, seconds, rows, flights.empty() ? "" : "<h2>Flight</h2>\n" + flights,
-                                       figures);
+                                       summary, results.size(), seconds, models.empty() ? "" : "<h2>Models</h2>\n" + models,
+                                       flights.empty() ? "" : "<h2>Flight</h2>\n" + flights,
+                                       figures.empty() ? "" : "<h2>Figures</h2>\n" + figures, rows);
   WriteFileAtomic(ctx.out_dir / "index.html", html);
-  return {{"stages", stages}, {"stage_seconds", seconds}};
+  return {{"stages", results.size()}, {"stage_seconds", seconds}, {"models", modelled}};
+}
+
+fs::path ViewerAssetsDir() {
+  std::vector<fs::path> candidates;
+  if (const char* env = std::getenv("MAVIS_WEB_DIR"); env != nullptr && *env != '\0') {
+    candidates.push_back(fs::path(env) / "dist");
+  } else {
+    std::error_code ec;
+    const fs::path exe_dir = fs::read_symlink("/proc/self/exe", ec).parent_path();
+    candidates = {exe_dir / "web" / "dist", exe_dir.parent_path() / "web" / "dist"};
+  }
+  std::string looked;
+  for (const fs::path& dir : candidates) {
+    if (fs::is_regular_file(dir / "viewer.js")) return dir;
+    looked += (looked.empty() ? "" : ", ") + dir.string();
+  }
+  ThrowInput("viewer script web/dist/viewer.js not found (looked in {}); set MAVIS_WEB_DIR to the web/ folder "
+             "of the source tree",
+             looked);
+}
+
+void CopyViewerAssets(const fs::path& dir) {
+  const fs::path from = ViewerAssetsDir();
+  fs::create_directories(dir);
+  for (const char* name : {"viewer.js", "viewer.js.LEGAL.txt"}) {
+    WriteFileAtomic(dir / name, ReadTextFile(from / name));
+  }
+}
+
+fs::path ViewSetOfModel(const fs::path& model) {
+  const fs::path result = fs::absolute(model).parent_path();
+  if (!fs::is_regular_file(result / "manifest.json")) return {};
+  const nlohmann::json m = nlohmann::json::parse(ReadTextFile(result / "manifest.json"), nullptr, false);
+  if (!m.is_object() || m.value("type", "") != "splat") return {};
+  try {
+    const fs::path stage = m.at("stage").get<std::string>();
+    fs::path work = result.parent_path();
+    for (auto it = stage.begin(); it != stage.end(); ++it) work = work.parent_path();
+    const nlohmann::json& refine = m.at("inputs").at("refine");
+    const fs::path views = work / refine.at("stage").get<std::string>() / refine.at("key").get<std::string>() / "views" /
+                           fmt::format("{}.json", m.at("parameters").at("instance").at("id").get<int>());
+    return fs::exists(views) ? views : fs::path();
+  } catch (const nlohmann::json::exception&) {
+    return {};
+  }
+}
+
+void ViewerOptions::Check() const {
+  MAVIS_CHECK_INPUT(!title.empty(), "viewer options: title is empty");
+  const fs::path a(assets);
+  MAVIS_CHECK_INPUT(!assets.empty() && a.is_relative() && assets.find(':') == std::string::npos,
+                    "viewer options: assets must be a relative URL, got '{}'", assets);
+}
+
+void WriteViewerPage(const fs::path& model, const fs::path& dir, const ViewerOptions& options) {
+  options.Check();
+  const Gaussians g = ReadGaussiansPly(model);
+  MAVIS_CHECK_INPUT(g.size() > 0, "{}: the model has no Gaussians", model.string());
+  const std::string splat = SplatBytes(g);
+  const auto [centre, radius] = Framing(g);
+  const nlohmann::json views = options.views.empty() ? nlohmann::json::array() : ViewerViews(options.views);
+  const nlohmann::json config = {{"title", options.title},
+                                 {"model", "model.js"},
+                                 {"gaussians", splat.size() / 32},
+                                 {"center", {centre.x(), centre.y(), centre.z()}},
+                                 {"radius", radius},
+                                 {"views", views},
+                                 {"start", views.empty() ? -1 : 0}};
+  // '<' only occurs inside JSON strings, where \u003c means the same: a title cannot end the
+  // <script> element. Invalid UTF-8 (a file name) becomes U+FFFD.
+  std::string config_js;
+  for (char c : config.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace)) {
+    config_js += c == '<' ? std::string("\\u003c") : std::string(1, c);
+  }
+  const std::string html = fmt::format(R"(<!doctype html>
+<html><head><meta charset="utf-8"><title>{0} · mavis viewer</title>
+<style>html,body{{margin:0;height:100%;overflow:hidden;background:#202428;font:13px sans-serif;color:#ddd}}
+#canvas{{display:block;width:100%;height:100%}}
+#bar{{position:absolute;left:8px;top:8px;right:8px;display:flex;gap:8px;align-items:center}}#bar label{{white-space:nowrap}}
+#status{{background:rgba(0,0,0,.5);padding:3px 6px;border-radius:3px}}#status.error{{color:#f66}}</style></head>
+<body><canvas id="canvas"></canvas>
+<div id="bar"><select id="views" title="camera at a training or held-out view"></select>
+<label><input type="checkbox" id="frusta"> cameras</label><span id="status">starting…</span></div>
+<noscript>The viewer needs JavaScript.</noscript>
+<script>window.MAVIS_VIEW = {1};</script>
+<script src="{2}/viewer.js"></script>
+</body></html>
+)",
+                                       EscapeMarkup(options.title), config_js, EscapeMarkup(options.assets));
+  fs::create_directories(dir);
+  WriteFileAtomic(dir / "model.js", "mavisModel(\"" + Base64(splat) + "\");\n");
+  WriteFileAtomic(dir / "index.html", html);
 }
 
 }  // namespace mavis

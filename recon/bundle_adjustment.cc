@@ -38,6 +38,7 @@ void BundleAdjustmentOptions::Check() const {
                     pose_tolerance);
   MAVIS_CHECK_INPUT(auto_iterative_images > 0, "bundle_adjustment.auto_iterative_images: {} must be positive",
                     auto_iterative_images);
+  MAVIS_CHECK_INPUT(num_threads >= 0, "bundle_adjustment.num_threads: {} must not be negative", num_threads);
   MAVIS_CHECK_INPUT(max_iterations > 0, "bundle_adjustment.max_iterations: {} must be positive", max_iterations);
   MAVIS_CHECK_INPUT(function_tolerance > 0, "bundle_adjustment.function_tolerance: {} must be positive",
                     function_tolerance);
@@ -260,7 +261,7 @@ BundleAdjustmentSummary BundleAdjust(const BundleAdjustmentOptions& o, Reconstru
   }
   solver.max_num_iterations = o.max_iterations;
   solver.function_tolerance = o.function_tolerance;
-  solver.num_threads = NumThreads();
+  solver.num_threads = o.num_threads > 0 ? o.num_threads : NumThreads();
   solver.minimizer_progress_to_stdout = false;
   solver.logging_type = ceres::SILENT;
   Progress progress(fmt::format("bundle adjustment ({} images, {} points, {} observations, {})", summary.images,

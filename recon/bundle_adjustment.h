@@ -31,13 +31,17 @@ struct BundleAdjustmentOptions {
   // prior_position_sigma and no rotation by more than this share of prior_rotation_sigma_deg
   // (0: only Ceres' own tolerances and max_iterations; not applied when intrinsics are refined).
   double pose_tolerance = 1e-3;
+  // Ceres threads (0: the process's --threads). With more than one, Ceres sums the cost and
+  // fills the reduced camera system in thread-schedule order, so poses differ from run to run in
+  // their last bits; with one, refine repeats bit for bit at any --threads (docs/recon.md).
+  int num_threads = 1;
   void Check() const;  // throws InputError naming the field
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(BundleAdjustmentOptions, loss, loss_scale, prior_position_sigma,
                                                 prior_rotation_sigma_deg, refine_focal, refine_principal_point,
                                                 refine_distortion, linear_solver, preconditioner,
                                                 auto_iterative_images, max_iterations, function_tolerance,
-                                                pose_tolerance)
+                                                pose_tolerance, num_threads)
 
 // The linear solver BundleAdjust uses for `images` adjusted images ("auto" resolved).
 std::string ChooseLinearSolver(const BundleAdjustmentOptions& options, int images);

@@ -8,3 +8,6 @@ add_dependencies(post_flight_test mavis_cli)
 # Real photographs (../shared/data/fox): skips when ../shared is absent.
 mavis_test(fox_test SOURCES fox_test.cc DEPS mavis_core LABELS slow TIMEOUT 900)
 add_dependencies(fox_test mavis_cli)
+# The fox batch three times (twice at 2 threads, once at 1): identical outputs.
+mavis_test(repeat_test SOURCES repeat_test.cc DEPS mavis_core LABELS slow TIMEOUT 900)
+add_dependencies(repeat_test mavis_cli)

@@ -9,47 +9,23 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "tests/e2e/fox_subset.h"
 #include "tests/e2e/run_command.h"
 
 namespace mavis {
 namespace {
 namespace fs = std::filesystem;
+using test::OnlyStageDir;
+using test::ReadJson;
 using test::RunMavis;
 
-nlohmann::json ReadJson(const fs::path& path) {
-  std::ifstream in(path);
-  return nlohmann::json::parse(in);
-}
-
-// The only result folder of a stage (`WORK/<id>/<key>/`).
-fs::path StageDir(const fs::path& work, const std::string& id) {
-  fs::path found;
-  int n = 0;
-  for (const auto& e : fs::directory_iterator(work / id)) {
-    if (e.is_directory() && e.path().filename().string()[0] != '.') found = e.path(), ++n;
-  }
-  EXPECT_EQ(n, 1) << work / id;
-  return found;
-}
-
 TEST(Fox, RealPhotosImportTriageRefineSplatAndCache) {
-  const fs::path fox = fs::path(MAVIS_SHARED_DIR) / "data" / "fox";
-  if (!fs::is_regular_file(fox / "transforms.json")) GTEST_SKIP() << fox << " is absent (../shared not beside the checkout)";
+  if (!fs::is_regular_file(test::FoxDir() / "transforms.json"))
+    GTEST_SKIP() << test::FoxDir() << " is absent (../shared not beside the checkout)";
   const fs::path dir = fs::temp_directory_path() / "mavis_fox_test";
   fs::remove_all(dir);
-  fs::create_directories(dir / "subset" / "images");
-
   // 14 consecutive photos: enough overlap to refine, few enough for a test.
-  nlohmann::json transforms = ReadJson(fox / "transforms.json");
-  nlohmann::json frames = nlohmann::json::array();
-  for (std::size_t i = 10; i < 24; ++i) {
-    const nlohmann::json& f = transforms["frames"][i];
-    const std::string path = f["file_path"].get<std::string>();
-    fs::copy_file(fox / path, dir / "subset" / path);
-    frames.push_back(f);
-  }
-  transforms["frames"] = frames;
-  std::ofstream(dir / "subset" / "transforms.json") << transforms.dump(2);
+  test::MakeFoxSubset(dir / "subset", 10, 14);
 
   const std::string d = dir.string();
   const auto import = RunMavis("--quiet import --from nerfstudio --in " + d + "/subset --out " + d +
@@ -68,7 +44,7 @@ TEST(Fox, RealPhotosImportTriageRefineSplatAndCache) {
 
   // Refine: every kept frame refined or given a reason; COLMAP's poses recovered from the
   // perturbed start (2 % of the radius, 1 deg) to the bounds once the gauge is aligned.
-  const nlohmann::json refine = ReadJson(StageDir(dir / "work", "refine") / "metrics.json");
+  const nlohmann::json refine = ReadJson(OnlyStageDir(dir / "work", "refine") / "metrics.json");
   EXPECT_EQ(refine["refined"].get<int>() + static_cast<int>(refine["unrefined"].size()),
             refine["kept_by_triage"].get<int>());
   for (const auto& u : refine["unrefined"]) EXPECT_FALSE(u["reason"].get<std::string>().empty()) << u;
@@ -85,7 +61,7 @@ TEST(Fox, RealPhotosImportTriageRefineSplatAndCache) {
   // Splat: the whole scene, scored on the held-out photo. 300 iterations at 266 x 475 gave
   // 24.6 dB (aligned pose error 0.08 % of the radius, 0.05 deg); the floor catches a broken
   // pipeline, not a small regression.
-  const nlohmann::json splat = ReadJson(StageDir(dir / "work", "splat/0") / "metrics.json");
+  const nlohmann::json splat = ReadJson(OnlyStageDir(dir / "work", "splat/0") / "metrics.json");
   EXPECT_GE(splat["test_views"].get<int>(), 1);
   EXPECT_GE(splat["psnr"].get<double>(), 20.0) << splat["psnr"];
 
