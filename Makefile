@@ -11,7 +11,7 @@ DEBIAN_PACKAGES = g++ cmake make ccache pkg-config \
   libeigen3-dev libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev libyaml-cpp-dev libssl-dev libtbb-dev \
   libopencv-dev libpng-dev libjpeg-dev libceres-dev libsuitesparse-dev libembree-dev libpcl-dev \
   libegl-dev libgl-dev libegl-mesa0 libgl1-mesa-dri \
-  libgtest-dev libgmock-dev libbenchmark-dev chromium
+  libgtest-dev libgmock-dev libbenchmark-dev libexpat1-dev chromium
 # A one-node Slurm for the tests labelled slurm (scripts/slurm-local).
 SLURM_PACKAGES = slurmctld slurmd slurm-client munge
 # Peers the benchmarks compare against (not needed for build or tests).

@@ -17,6 +17,7 @@
 #include "datasets/capture_log.h"
 #include "quality/synthetic.h"
 #include "quality/triage.h"
+#include "tests/xml_check.h"
 
 namespace mavis {
 namespace {
@@ -220,6 +221,25 @@ TEST(Triage, OptionsAreChecked) {
   EXPECT_THROW(o.Check(), InputError);
 }
 
+TEST(Triage, FigureIsWellFormedXmlWhateverTheReasons) {
+  // Every character XML gives a meaning, in the reasons the figure shows as tooltips.
+  std::vector<FrameQuality> results(6);
+  for (int i = 0; i < 6; ++i) {
+    results[i].frame = i;
+    results[i].niqe = 3 + i, results[i].niqe_norm = 0.1 * i, results[i].sharpness = 10 - i;
+    results[i].keep = i % 2 == 0;
+    if (!results[i].keep) results[i].reason = "sharpness 0.8 < 0.87 & \"blur\" > 'x' ]]> <!-- </svg>";
+  }
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "mavis_triage_xml_test";
+  std::filesystem::remove_all(dir);
+  WriteTriageOutputs(dir, results, TriageOptions{}, nlohmann::json::object());
+  const std::string svg = ReadTextFile(dir / "quality.svg");
+  EXPECT_EQ(test::XmlError(svg), "") << svg;
+  EXPECT_NE(svg.find("&lt;/svg&gt;"), std::string::npos);
+  // The check itself catches what the writer once did: a raw '<' in a title.
+  EXPECT_NE(test::XmlError("<svg><title>0.8 < 0.87</title></svg>"), "");
+}
+
 TEST(Triage, RunsOnACaptureLog) {
   const std::filesystem::path dir =
       std::filesystem::temp_directory_path() / ("mavis_triage_test_" + std::to_string(::getpid()));
@@ -259,6 +279,7 @@ TEST(Triage, RunsOnACaptureLog) {
   // The figure is well-formed SVG: reasons such as "relative sharpness 0.8 < 0.87" are escaped
   // (a raw '<' made browsers show the report's triage figure as a broken image).
   const std::string svg = ReadTextFile(dir / "out" / "quality.svg");
+  EXPECT_EQ(test::XmlError(svg), "");
   EXPECT_EQ(svg.find(" < "), std::string::npos);
   if (m["dropped_by_reason"].contains("blur")) EXPECT_NE(svg.find(" &lt; "), std::string::npos);
   const std::string keep = ReadTextFile(dir / "out" / "keep.txt");
