@@ -6,6 +6,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <sstream>
+#include <map>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -89,6 +91,46 @@ std::string FlightTable(const std::string& id, const nlohmann::json& flight) {
                      EscapeMarkup(id), FormatValue(flight.value("collisions", nlohmann::json())),
                      FormatValue(flight.value("min_clearance", nlohmann::json())),
                      FormatValue(flight.value("duration", nlohmann::json())), rows);
+}
+
+// The triage strip: the thumbnails triage wrote of its dropped frames (thumbs/), each with the
+// reason and scores quality.csv gives it.
+std::string TriageStrip(const fs::path& dir, const fs::path& report_dir, const std::string& prefix) {
+  if (!fs::is_directory(dir / "thumbs") || !fs::exists(dir / "quality.csv")) return "";
+  // frame,niqe,niqe_norm,sharpness,relative_sharpness,keep,"reason"
+  std::map<std::string, std::string> caption;
+  std::istringstream csv(ReadTextFile(dir / "quality.csv"));
+  std::string line;
+  std::getline(csv, line);
+  while (std::getline(csv, line)) {
+    std::vector<std::string> f;
+    std::size_t at = 0;
+    for (int k = 0; k < 6 && at != std::string::npos; ++k) {
+      const std::size_t comma = line.find(',', at);
+      f.push_back(line.substr(at, comma - at));
+      at = comma == std::string::npos ? comma : comma + 1;
+    }
+    if (f.size() < 6 || f[5] != "0" || at == std::string::npos) continue;
+    std::string reason = line.substr(at);
+    if (reason.size() >= 2 && reason.front() == '"' && reason.back() == '"') reason = reason.substr(1, reason.size() - 2);
+    caption[fmt::format("{:06d}.jpg", std::atoi(f[0].c_str()))] =
+        fmt::format("frame {}: {} (NIQE {:.2f}, relative sharpness {:.2f})", f[0], reason, std::atof(f[1].c_str()),
+                    std::atof(f[4].c_str()));
+  }
+  std::vector<fs::path> thumbs;
+  for (const auto& e : fs::directory_iterator(dir / "thumbs"))
+    if (e.path().extension() == ".jpg") thumbs.push_back(e.path());
+  std::sort(thumbs.begin(), thumbs.end());
+  std::string out;
+  for (const fs::path& t : thumbs) {
+    const std::string name = prefix + "thumb_" + t.filename().string();
+    fs::copy_file(t, report_dir / name, fs::copy_options::overwrite_existing);
+    const auto it = caption.find(t.filename().string());
+    const std::string text = it == caption.end() ? t.stem().string() : it->second;
+    out += fmt::format("<figure><img src=\"{0}\" alt=\"{1}\" title=\"{1}\"><figcaption>{1}</figcaption></figure>",
+                       EscapeMarkup(name), EscapeMarkup(text));
+  }
+  return out.empty() ? "" : "<p>Dropped frames:</p><div class=strip>" + out + "</div>\n";
 }
 
 // The antimatter15 .splat layout Spark reads: float32 x y z, float32 scale (not log) x3, uint8
@@ -218,7 +260,9 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
     std::string imgs;
     for (const auto& img : images) imgs += fmt::format("<img src=\"{0}\" alt=\"{0}\">", EscapeMarkup(img));
     if (r.type != "splat") {
-      if (!imgs.empty()) figures += fmt::format("<h3>{}</h3>\n<div class=figs>{}</div>\n", EscapeMarkup(r.id), imgs);
+      const std::string strip = r.type == "triage" ? TriageStrip(r.dir, ctx.out_dir, prefix) : "";
+      if (!imgs.empty() || !strip.empty())
+        figures += fmt::format("<h3>{}</h3>\n<div class=figs>{}</div>\n{}", EscapeMarkup(r.id), imgs, strip);
       continue;
     }
     // A viewer page per model, in viewer/<instance>/ beside the shared script in viewer/assets/.
@@ -247,6 +291,7 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
 <style>body{{font-family:sans-serif;margin:2em;max-width:90em}}table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:4px 8px;vertical-align:top;text-align:left}}.m{{white-space:nowrap;margin-right:1em}}
 .figs img{{max-width:48%;margin:4px;border:1px solid #ddd}}
+.strip{{display:flex;flex-wrap:wrap;gap:6px}}.strip figure{{margin:0;width:160px;font-size:11px}}.strip img{{width:160px}}
 iframe.viewer{{width:100%;height:36em;border:1px solid #ccc}}</style></head>
 <body><h1>mavis batch report</h1>
 <h2>Summary</h2>

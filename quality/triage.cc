@@ -22,6 +22,8 @@
 namespace mavis {
 
 void TriageOptions::Check() const {
+  MAVIS_CHECK_INPUT(thumbnails >= 0, "TriageOptions.thumbnails: {} must not be negative", thumbnails);
+  MAVIS_CHECK_INPUT(thumbnail_width >= 16, "TriageOptions.thumbnail_width: {} must be at least 16", thumbnail_width);
   MAVIS_CHECK_INPUT(policy == "niqe" || policy == "relative" || policy == "combined",
                     "TriageOptions.policy: '{}' is not one of niqe, relative, combined", policy);
   MAVIS_CHECK_INPUT(analysis_width == 0 || analysis_width >= kNiqeBlock,
@@ -351,6 +353,21 @@ nlohmann::json RunTriage(const TriageOptions& options, const std::filesystem::pa
     blur.push_back(f.blur_px);
   }
   const std::vector<FrameQuality> results = DecideTriage(ids, measures, options);
+  std::vector<std::size_t> dropped;
+  for (std::size_t i = 0; i < n; ++i)
+    if (!results[i].keep) dropped.push_back(i);
+  const std::size_t thumbs = std::min<std::size_t>(dropped.size(), options.thumbnails);
+  if (thumbs > 0) std::filesystem::create_directories(out_dir / "thumbs");
+  ParallelFor(thumbs, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t k = begin; k < end; ++k) {
+      const std::size_t i = dropped[k * dropped.size() / thumbs];
+      const cv::Mat image = ReadImage(FrameImagePath(log_dir, log.frames[i]), 1 /* cv::IMREAD_COLOR */);
+      const double scale = std::min(1.0, double(options.thumbnail_width) / image.cols);
+      cv::Mat thumb;
+      cv::resize(image, thumb, cv::Size(), scale, scale, cv::INTER_AREA);
+      WriteImage(out_dir / "thumbs" / fmt::format("{:06d}.jpg", results[i].frame), thumb);
+    }
+  });
   nlohmann::json metrics = TriageMetrics(results, blur, options);
   metrics["model"] = model.source;
   metrics["frames_other_instances"] = logged - n;  // not scored (TriageOptions.instances)

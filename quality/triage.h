@@ -43,11 +43,16 @@ struct TriageOptions {
   // Score only the frames taken for these instances (the log's frame tags); empty: every frame.
   // A batch that flies more instances than it models triages (and so refines) only its own.
   std::vector<int> instances;
+  // Dropped frames written as thumbnails (thumbs/<frame>.jpg, `thumbnail_width` px wide) for
+  // the report's triage strip, evenly spread over the drops when there are more; 0: none.
+  int thumbnails = 24;
+  int thumbnail_width = 160;
   void Check() const;
 };
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(TriageOptions, policy, model, analysis_width, s_dis, relative_threshold,
                                                 isotropy_veto, window, reference_quantile, niqe_outlier_ratio, fine_sigma,
-                                                tiles_x, tiles_y, blur_threshold_px, blur_band_px, instances)
+                                                tiles_x, tiles_y, blur_threshold_px, blur_band_px, instances,
+                                                thumbnails, thumbnail_width)
 
 // What is measured on one frame (independent of the other frames).
 struct FrameMeasures {
@@ -82,7 +87,8 @@ std::vector<FrameQuality> DecideTriage(const std::vector<int>& ids, const std::v
 nlohmann::json TriageMetrics(const std::vector<FrameQuality>& results, const std::vector<double>& blur_px,
                              const TriageOptions& options);
 
-// quality.csv, keep.txt (kept frame ids, one per line), quality.svg, each written atomically.
+// quality.csv, keep.txt (kept frame ids, one per line), quality.svg, each written atomically
+// (RunTriage writes thumbs/ before them).
 void WriteTriageOutputs(const std::filesystem::path& out_dir, const std::vector<FrameQuality>& results,
                         const TriageOptions& options, const nlohmann::json& metrics);
 

@@ -5,7 +5,9 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <optional>
 #include <set>
+#include <unordered_map>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -17,6 +19,8 @@
 #include "core/hash.h"
 #include "core/image.h"
 #include "core/ply.h"
+#include "capture/lidar.h"
+#include "capture/trajectory.h"
 #include "datasets/capture_log.h"
 #include "datasets/colmap.h"
 #include "datasets/nerfstudio.h"
@@ -155,6 +159,91 @@ std::string SanitisedName(const std::string& path) {
   return name;
 }
 
+// A pose object of rig.json: {qw, qx, qy, qz, tx, ty, tz}.
+Rigid3d RigPose(const nlohmann::json& rig, const char* key, const std::string& where) {
+  MAVIS_CHECK_INPUT(rig.contains(key), "{}: no '{}'", where, key);
+  const nlohmann::json& j = rig[key];
+  for (const char* k : {"qw", "qx", "qy", "qz", "tx", "ty", "tz"})
+    MAVIS_CHECK_INPUT(j.contains(k) && j[k].is_number(), "{}: {} has no number '{}'", where, key, k);
+  return {Eigen::Quaterniond(j["qw"].get<double>(), j["qx"].get<double>(), j["qy"].get<double>(), j["qz"].get<double>()).normalized(),
+          Eigen::Vector3d(j["tx"].get<double>(), j["ty"].get<double>(), j["tz"].get<double>())};
+}
+
+// Whether any view's camera sees `p` (in front of it, inside the image; occlusion unknown).
+bool SeenByAView(const Eigen::Vector3d& p, const std::vector<TrainingView>& views) {
+  for (const TrainingView& v : views) {
+    const Eigen::Vector3d x = v.camera.cam_from_world * p;
+    if (!(x.z() > v.camera.near)) continue;
+    const double u = v.camera.fx * x.x() / x.z() + v.camera.cx, w = v.camera.fy * x.y() / x.z() + v.camera.cy;
+    if (u >= -0.5 && u <= v.camera.width - 0.5 && w >= -0.5 && w <= v.camera.height - 0.5) return true;
+  }
+  return false;
+}
+
+// Initial points from a log's LiDAR scans: each point to the world through the log's camera poses
+// (poses.tum, interpolated at the point's time) and rig.json (body_from_cam, body_from_lidar);
+// up to 64 scans evenly spread over the flight, averaged per voxel (the voxel grown from 2 cm by
+// 1.25 until at most `max_points` remain), keeping the voxels some view sees. Returns a description
+// for the log, empty (and no points) when the log has no scans, no rig or nothing the views see.
+std::string LidarPoints(const std::filesystem::path& dir, const CaptureLog& log, const std::vector<TrainingView>& views,
+                        int max_points, TrainingData* data) {
+  if (log.lidar.empty() || log.frames.empty() || views.empty()) return {};
+  const std::filesystem::path rig_path = dir / "rig.json";
+  if (!std::filesystem::is_regular_file(rig_path)) {
+    spdlog::warn("splat: {} has {} LiDAR scans but no rig.json; not using them", dir.string(), log.lidar.size());
+    return {};
+  }
+  const nlohmann::json rig = nlohmann::json::parse(ReadTextFile(rig_path), nullptr, false);
+  MAVIS_CHECK_INPUT(rig.is_object(), "{}: not JSON", rig_path.string());
+  const Rigid3d cam_from_lidar = RigPose(rig, "body_from_cam", rig_path.string()).Inverse() * RigPose(rig, "body_from_lidar", rig_path.string());
+  std::vector<const CaptureFrame*> frames;
+  for (const CaptureFrame& f : log.frames) frames.push_back(&f);
+  std::sort(frames.begin(), frames.end(), [](const CaptureFrame* a, const CaptureFrame* b) { return a->timestamp < b->timestamp; });
+  std::vector<double> times;
+  std::vector<Rigid3d> poses;
+  for (const CaptureFrame* f : frames) times.push_back(f->timestamp), poses.push_back(f->world_from_cam);
+  if (times.size() == 1) times.push_back(times[0] + 1), poses.push_back(poses[0]);  // a still camera
+  const Trajectory world_from_lidar = Trajectory(times, poses).Transformed(cam_from_lidar);
+  const std::size_t step = std::max<std::size_t>(1, (log.lidar.size() + 63) / 64);
+  std::vector<Eigen::Vector3d> world;
+  std::size_t scans = 0;
+  for (std::size_t k = 0; k < log.lidar.size(); k += step, ++scans) {
+    const LidarFrame scan = ReadLidarFrame(ResolveInside(dir, log.lidar[k], "capture.json lidar"));
+    for (std::size_t i = 0; i < scan.size(); ++i) {
+      const Eigen::Vector3d p = world_from_lidar.Sample(scan.times[i]) * scan.points[i].cast<double>();
+      if (p.allFinite()) world.push_back(p);
+    }
+  }
+  // Voxel centroids: the scans' density and noise (2 cm) averaged out.
+  std::vector<Eigen::Vector3d> centroids;
+  double voxel = 0.02;
+  for (;; voxel *= 1.25) {
+    std::unordered_map<std::int64_t, std::pair<Eigen::Vector3d, int>> cells;
+    for (const Eigen::Vector3d& p : world) {
+      // 21 bits a coordinate: exact for 2^20 voxels each side of the origin (20 km at 2 cm).
+      const Eigen::Array3d c = (p / voxel).array().floor().max(-1048576.0).min(1048575.0) + 1048576.0;
+      const std::int64_t key = (std::int64_t(c[0]) << 42) | (std::int64_t(c[1]) << 21) | std::int64_t(c[2]);
+      auto& cell = cells.try_emplace(key, Eigen::Vector3d::Zero(), 0).first->second;
+      cell.first += p, ++cell.second;
+    }
+    centroids.clear();
+    for (const auto& [key, cell] : cells) {
+      const Eigen::Vector3d c = cell.first / cell.second;
+      if (SeenByAView(c, views)) centroids.push_back(c);
+    }
+    if (int(centroids.size()) <= max_points) break;
+  }
+  // The hash map's order is not the same everywhere: sort, so a seed gives the same model.
+  std::sort(centroids.begin(), centroids.end(), [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+    return std::lexicographical_compare(a.data(), a.data() + 3, b.data(), b.data() + 3);
+  });
+  if (centroids.empty()) return {};
+  data->points.clear(), data->colors.clear();
+  for (const Eigen::Vector3d& c : centroids) data->points.push_back(c.cast<float>());
+  return fmt::format("{} LiDAR points ({} of {} scans, {:.1f} cm voxels, seen by the views)", data->points.size(), scans,
+                     log.lidar.size(), voxel * 100);
+}
+
 }  // namespace
 
 void SplatDataOptions::Check() const {
@@ -165,6 +254,7 @@ void SplatDataOptions::Check() const {
   MAVIS_CHECK_INPUT(mask_instance >= -1, "splat data: mask_instance must be a site instance id or -1, got {}",
                     mask_instance);
   MAVIS_CHECK_INPUT(points.empty() || std::filesystem::exists(points), "splat data: points file '{}' does not exist", points.string());
+  MAVIS_CHECK_INPUT(lidar_points >= 1, "splat data: lidar_points must be >= 1, got {}", lidar_points);
 }
 
 void ReadInitPoints(const std::filesystem::path& path, int instance, TrainingData* data) {
@@ -199,6 +289,7 @@ TrainingData LoadTrainingData(const SplatDataOptions& o) {
   std::filesystem::path dir = o.data;
   std::vector<Source> sources;
   TrainingData data;
+  std::optional<CaptureLog> capture_log;  // a capture log's own points initialise when nothing else does
   if (dir.extension() == ".json" && dir.filename() != "transforms.json") {
     // A view set of the refine stage (views/<instance>.json): refined poses and intrinsics of
     // the frames that see one instance, its train/test split, and its initialisation points.
@@ -237,14 +328,17 @@ TrainingData LoadTrainingData(const SplatDataOptions& o) {
         }
       }
       if (o.points.empty() && doc.contains("points")) {
-        ReadInitPoints(ResolveInside(dir.parent_path().parent_path(), doc["points"].get<std::string>(), dir.string()), -1, &data);
+        const std::filesystem::path points = ResolveInside(dir.parent_path().parent_path(), doc["points"].get<std::string>(), dir.string());
+        ReadInitPoints(points, -1, &data);
+        data.points_source = fmt::format("{} points of the view set ({})", data.points.size(), points.string());
       }
       dir = log_dir;
     } catch (const nlohmann::json::exception& e) {
       ThrowInput("{}: {}", dir.string(), e.what());
     }
   } else if (std::filesystem::is_directory(dir) && std::filesystem::exists(dir / "capture.json")) {
-    const CaptureLog log = ReadCaptureLog(dir);
+    capture_log = ReadCaptureLog(dir);
+    const CaptureLog& log = *capture_log;
     log.camera.Check(dir.string() + "/capture.json camera");
     for (const CaptureFrame& f : log.frames) {
       if (o.instance >= 0 && f.instance != o.instance) continue;
@@ -261,6 +355,7 @@ TrainingData LoadTrainingData(const SplatDataOptions& o) {
     }
     if (o.points.empty() && ns.json.contains("ply_file_path")) {
       ReadInitPoints(ResolveInside(dir, ns.json["ply_file_path"].get<std::string>(), file.string()), -1, &data);
+      data.points_source = fmt::format("{} points of the dataset's ply_file_path", data.points.size());
     }
   } else {
     const ColmapModel model = ReadColmapModel(dir);  // throws listing where it looked
@@ -275,10 +370,14 @@ TrainingData LoadTrainingData(const SplatDataOptions& o) {
         data.points.push_back(p.xyz.cast<float>());
         data.colors.push_back(Eigen::Vector3f(p.rgb[0], p.rgb[1], p.rgb[2]) / 255.0f);
       }
+      if (!data.points.empty()) data.points_source = fmt::format("{} COLMAP points3D", data.points.size());
     }
     std::sort(sources.begin(), sources.end(), [](const Source& a, const Source& b) { return a.image < b.image; });
   }
-  if (!o.points.empty()) ReadInitPoints(o.points, o.instance, &data);
+  if (!o.points.empty()) {
+    ReadInitPoints(o.points, o.instance, &data);
+    data.points_source = fmt::format("{} points of {}", data.points.size(), o.points.string());
+  }
   std::set<std::string> names;
   for (Source& s : sources) {
     MAVIS_CHECK_INPUT(s.cam_from_world.IsFinite(), "{}: view '{}' has a non-finite pose", o.data.string(), s.name);
@@ -288,9 +387,18 @@ TrainingData LoadTrainingData(const SplatDataOptions& o) {
     s.name = name;
     data.views.push_back(MakeView(s, dir, o));
   }
-  spdlog::info("splat: {} views from {} at {}x{}, {} initial points", data.views.size(), o.data.string(),
+  // A capture log without points given: what the log has, its LiDAR scans, else its sparse.ply.
+  if (capture_log && data.points.empty()) data.points_source = LidarPoints(dir, *capture_log, data.views, o.lidar_points, &data);
+  if (capture_log && data.points.empty() && !capture_log->sparse_points.empty()) {
+    for (const SparsePoint& p : capture_log->sparse_points) {
+      data.points.push_back(p.xyz.cast<float>());
+      data.colors.push_back(Eigen::Vector3f(p.rgb[0], p.rgb[1], p.rgb[2]) / 255.0f);
+    }
+    data.points_source = fmt::format("{} points of the log's sparse.ply", data.points.size());
+  }
+  spdlog::info("splat: {} views from {} at {}x{}; initial points: {}", data.views.size(), o.data.string(),
                data.views.empty() ? 0 : data.views[0].camera.width, data.views.empty() ? 0 : data.views[0].camera.height,
-               data.points.size());
+               data.points_source.empty() ? "none in the data" : data.points_source);
   return data;
 }
 

@@ -16,6 +16,7 @@ struct SplatDataOptions {
   std::filesystem::path cache_dir;  // decoded float images, reused across runs (required)
   int downscale = 1;                // train at 1/downscale of the image size
   int instance = -1;                // capture log: only frames (and points) of this instance; -1 all
+  int lidar_points = 100000;        // capture log without points: at most this many initial points from its LiDAR scans
   // View set of a simulated log: masks from the log's gt/ instance images of this site
   // instance where masks/ has none (the masked PSNR of one instance in a multi-instance flight); -1 off.
   int mask_instance = -1;
@@ -27,7 +28,8 @@ struct SplatDataOptions {
 // there (one file per view, so memory does not grow with the number of views). Instance masks
 // are read from DATA/masks/<image stem>.png when present (nonzero = inside). A view set brings
 // its train/test split and points; COLMAP points3D and nerfstudio's ply_file_path serve as
-// initial points unless `points` is given.
+// initial points unless `points` is given; a capture log without them initialises from its LiDAR
+// scans (rig.json relates them to the camera poses), else from its sparse.ply.
 TrainingData LoadTrainingData(const SplatDataOptions& options);
 
 // Reads initialisation points (and colours when the PLY has red green blue).

@@ -15,6 +15,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <opencv2/core.hpp>
 #include <spdlog/spdlog.h>
 
@@ -55,7 +56,11 @@ void SplatOptions::Check() const {
   MAVIS_CHECK_INPUT(halt_after >= 0, "splat options: halt_after must be >= 0, got {}", halt_after);
   for (double c : background) MAVIS_CHECK_INPUT(c >= 0 && c <= 1, "splat options: background values must be in [0, 1], got {}", c);
   MAVIS_CHECK_INPUT(resolution_levels >= 0 && resolution_levels <= 4, "splat options: resolution_levels must be 0..4, got {}", resolution_levels);
-  MAVIS_CHECK_INPUT(resolution_until >= 0 && resolution_until <= 1, "splat options: resolution_until must be in [0, 1], got {}", resolution_until);
+  // At 1 the run would never train at the full size it is scored at.
+  MAVIS_CHECK_INPUT(resolution_until >= 0 && (resolution_until < 1 || resolution_levels == 0),
+                    "splat options: resolution_until must be in [0, 1) (at 1 the run never trains at full size), got {}",
+                    resolution_until);
+  for (const std::string& name : test_views) MAVIS_CHECK_INPUT(!name.empty(), "splat options: test_views has an empty name");
   MAVIS_CHECK_INPUT(sh_rest_every >= 1, "splat options: sh_rest_every must be >= 1, got {}", sh_rest_every);
   MAVIS_CHECK_INPUT(batch_views >= 1 && batch_views <= 64, "splat options: batch_views must be 1..64, got {}", batch_views);
   // Densification, resets and checkpoints fall between Adam steps, so a batch never straddles them.
@@ -327,26 +332,55 @@ std::size_t CountInFront(const Gaussians& m, const RasterCamera& cam) {
   return count;
 }
 
+// Where the initial Gaussians come from, for the log and metrics.json.
+std::string InitDescription(const SplatOptions& options, const TrainingData& data) {
+  if (data.points.empty()) return fmt::format("{} random points where the cameras look (no points in the data)", options.random_init);
+  return data.points_source.empty() ? fmt::format("{} given points", data.points.size()) : data.points_source;
+}
+
 double PeakMemoryMb() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
   return usage.ru_maxrss / 1024.0;
 }
 
-cv::Mat ToBgr8(const std::vector<float>& planar, int width, int height) {
+}  // namespace
+
+cv::Mat RenderToBgr8(const std::vector<float>& planar, int width, int height) {
   cv::Mat out(height, width, CV_8UC3);
   const std::size_t hw = std::size_t(width) * height;
   for (int y = 0; y < height; ++y)
     for (int x = 0; x < width; ++x) {
       const std::size_t i = std::size_t(y) * width + x;
-      for (int c = 0; c < 3; ++c) {
-        out.at<cv::Vec3b>(y, x)[2 - c] = cv::saturate_cast<uchar>(std::lround(std::clamp(planar[c * hw + i], 0.0f, 1.0f) * 255.0f));
-      }
+      for (int c = 0; c < 3; ++c) out.at<cv::Vec3b>(y, x)[2 - c] = uchar(std::lround(std::clamp(planar[c * hw + i], 0.0f, 1.0f) * 255.0f));
     }
   return out;
 }
 
-}  // namespace
+std::vector<int> HeldOutViews(const SplatOptions& options, const TrainingData& data) {
+  std::vector<int> test;
+  if (!options.test_views.empty()) {
+    std::unordered_map<std::string, int> index;
+    for (int i = 0; i < int(data.views.size()); ++i) index.emplace(data.views[i].name, i);
+    std::vector<std::string> unknown;
+    for (const std::string& name : options.test_views) {
+      const auto it = index.find(name);
+      if (it == index.end()) unknown.push_back(name);
+      else if (std::find(test.begin(), test.end(), it->second) == test.end()) test.push_back(it->second);
+    }
+    MAVIS_CHECK_INPUT(unknown.empty(), "splat: test_views names {} view{} not in the data: {} ({} views, named like '{}')",
+                      unknown.size(), unknown.size() == 1 ? "" : "s", fmt::join(unknown, ", "), data.views.size(),
+                      data.views.empty() ? std::string() : data.views[0].name);
+    std::sort(test.begin(), test.end());
+    return test;
+  }
+  test = data.test;
+  if (test.empty() && options.test_every > 0 && data.views.size() >= 2) {
+    for (int i = 0; i < int(data.views.size()); i += options.test_every) test.push_back(i);
+  }
+  for (int i : test) MAVIS_CHECK_INPUT(i >= 0 && i < int(data.views.size()), "splat: test view index {} out of range", i);
+  return test;
+}
 
 Gaussians InitGaussians(const TrainingData& data, int count, std::uint64_t seed) {
   std::vector<Eigen::Vector3f> pts = data.points;
@@ -423,7 +457,7 @@ nlohmann::json EvaluateSplat(const Gaussians& model, const std::vector<const Tra
     per_view.push_back(entry);
     if (!render_dir.empty()) {
       cv::Mat side;
-      cv::hconcat(ToBgr8(image, w, h), ToBgr8(target, w, h), side);
+      cv::hconcat(RenderToBgr8(image, w, h), RenderToBgr8(target, w, h), side);
       WriteImage(render_dir / (v->name + ".png"), side);
     }
   }
@@ -481,11 +515,8 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
   const auto start = std::chrono::steady_clock::now();
   MAVIS_CHECK_INPUT(!data.views.empty(), "splat: no training views (the data has no posed images)");
   // Split into training and held-out views.
-  std::vector<int> train, test = data.test;
-  if (test.empty() && options.test_every > 0 && data.views.size() >= 2) {
-    for (int i = 0; i < int(data.views.size()); i += options.test_every) test.push_back(i);
-  }
-  for (int i : test) MAVIS_CHECK_INPUT(i >= 0 && i < int(data.views.size()), "splat: test view index {} out of range", i);
+  const std::vector<int> test = HeldOutViews(options, data);
+  std::vector<int> train;
   for (int i = 0; i < int(data.views.size()); ++i)
     if (std::find(test.begin(), test.end(), i) == test.end()) train.push_back(i);
   MAVIS_CHECK_INPUT(!train.empty(), "splat: zero training views ({} views, all held out)", data.views.size());
@@ -503,6 +534,7 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
   } else {
     if (options.resume) spdlog::warn("splat: --resume but no {}; starting from scratch", checkpoint_path.string());
     state.model = InitGaussians(data, options.random_init, options.seed);
+    spdlog::info("splat: initialised from {}", InitDescription(options, data));
     state.adam.Reset(state.model.size());
     state.stats.Reset(state.model.size());
   }
@@ -599,7 +631,11 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
       state.adam.Step({lr_pos, options.lr_scale, options.lr_rotation, options.lr_opacity, options.lr_sh_dc, options.lr_sh_rest},
                       grads, &state.model);
     }
-    if (it <= options.densify_until && it > options.densify_from && it % options.densify_every == 0) {
+    // Not within densify_every of the end: what it adds would ship barely trained (on the last
+    // iteration of a 2000-iteration real scene, ~11 k untrained Gaussians, -0.2 dB). Counted to
+    // options.iterations, not to a halt, so a resumed run stays exact.
+    if (it <= options.densify_until && it > options.densify_from && it % options.densify_every == 0 &&
+        options.iterations - it >= options.densify_every) {
       const DensifyResult r = DensifyAndPrune(density, extent, options.opacity_reset_every > 0 && it > options.opacity_reset_every,
                                               &rng, &state.model, &state.adam, &state.stats);
       spdlog::debug("splat: iteration {}: cloned {} split {} pruned {} capped {} -> {} Gaussians", it, r.cloned, r.split,
@@ -684,6 +720,7 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
   metrics["train_views"] = train.size();
   metrics["peak_memory_mb"] = PeakMemoryMb();
   metrics["scene_extent"] = extent;
+  metrics["init_points"] = InitDescription(options, data);
   metrics["complete"] = state.iteration >= options.iterations;
   metrics["options"] = options;
   WriteFileAtomic(out_dir / "metrics.json", metrics.dump(2));

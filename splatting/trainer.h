@@ -10,6 +10,7 @@
 
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
 
 #include "splatting/gaussians.h"
 #include "splatting/rasterizer.h"
@@ -40,6 +41,9 @@ struct SplatOptions {
   int random_init = 20000;           // Gaussians of the random initialisation (when no points are given)
   std::uint64_t seed = 0;
   int test_every = 8;                // every 8th view is held out (0: none)
+  // Held-out views by name (image file stem, as in renders/ and metrics.json); when given they
+  // replace both test_every and a view set's own split. Empty: not used.
+  std::vector<std::string> test_views;
   int checkpoint_every = 1000;       // iterations between checkpoints (0: only at the end)
   int halt_after = 0;                // stop after this many iterations with a checkpoint, as if interrupted (0: never)
   bool resume = false;               // continue from out_dir/checkpoint.bin
@@ -71,7 +75,7 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(SplatOptions, iterations, sh_deg
                                                 lr_position_final, lr_sh_dc, lr_sh_rest, lr_opacity, lr_scale,
                                                 lr_rotation, lambda_dssim, densify_from, densify_until, densify_every,
                                                 densify_grad_threshold, percent_dense, min_opacity, opacity_reset_every,
-                                                max_gaussians, background, random_init, seed, test_every,
+                                                max_gaussians, background, random_init, seed, test_every, test_views,
                                                 checkpoint_every, halt_after, resume, write_renders, near,
                                                 resolution_levels, resolution_until, sh_rest_every, batch_views, optimize_poses,
                                                 pose_from, lr_pose_translation, lr_pose_rotation, align_steps,
@@ -89,17 +93,24 @@ struct TrainingView {
 
 struct TrainingData {
   std::vector<TrainingView> views;
-  std::vector<int> test;  // held-out view indices; empty: every options.test_every-th view
+  std::vector<int> test;  // the data's own held-out views (a view set's split); see HeldOutViews
   std::vector<Eigen::Vector3f> points;  // initialisation points (world), may be empty
   std::vector<Eigen::Vector3f> colors;  // their colours in [0, 1], empty or one per point
+  std::string points_source;            // where the points came from (log and metrics.json), empty: none
 };
+
+// Indices of the held-out views: those named in options.test_views when given (InputError naming
+// every unknown name), else the data's own split (a view set's), else every
+// options.test_every-th view (none when the data has a single view).
+std::vector<int> HeldOutViews(const SplatOptions& options, const TrainingData& data);
 
 // Trains, writes out_dir/{model.ply, metrics.json, checkpoint.bin, renders/} and returns the
 // metrics (psnr, ssim, gaussians, iterations, seconds, test_views, peak_memory_mb, ...).
 nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data, const std::filesystem::path& out_dir);
 
 // PSNR and SSIM of `model` on `views` (full frame and, where masks exist, inside them); writes
-// side-by-side renders to render_dir when it is not empty. `cam_from_world`, when given, replaces
+// render_dir/<view>.png when render_dir is not empty: the render beside the view's image, through
+// RenderToBgr8 (the one way every command writes a render). `cam_from_world`, when given, replaces
 // the views' poses (one per view, e.g. from AlignTestPoses).
 nlohmann::json EvaluateSplat(const Gaussians& model, const std::vector<const TrainingView*>& views, int sh_degree,
                              const std::array<double, 3>& background, const std::filesystem::path& render_dir,
@@ -110,6 +121,9 @@ nlohmann::json EvaluateSplat(const Gaussians& model, const std::vector<const Tra
 // Returns the refined cam_from_world per view.
 std::vector<Rigid3d> AlignTestPoses(const Gaussians& model, const std::vector<const TrainingView*>& views,
                                     const SplatOptions& options, double extent);
+
+// Planar RGB in [0, 1] (width x height) as an 8-bit BGR image, each value clamped and rounded once.
+cv::Mat RenderToBgr8(const std::vector<float>& planar, int width, int height);
 
 // The camera and image of a view at 1/factor of its size (factor-by-factor box average,
 // intrinsics scaled about pixel centres).

@@ -344,6 +344,9 @@ TEST_F(BrowserTest, ReportEmbedsAViewerPerModel) {
     if (i % 13 == 5) frames[i].keep = false, frames[i].reason = "relative sharpness 0.41 < 0.6 & \"blurred\"";
   }
   WriteTriageOutputs(triage, frames, TriageOptions{}, json::object());
+  // The thumbnails RunTriage writes of the dropped frames, shown in the report's triage strip.
+  for (const FrameQuality& f : frames)
+    if (!f.keep) WriteImage(triage / "thumbs" / fmt::format("{:06d}.jpg", f.frame), cv::Mat(90, 160, CV_8UC3, cv::Scalar(90, 90, 200)));
   const fs::path refine = work / "refine" / std::string(64, 'b'), splat = work / "splat" / "7" / std::string(64, 'c');
   WriteManifest(refine, "refine", "refine", json::object());
   WriteFileAtomic(refine / "views" / "7.json", ViewSet().dump(2));
@@ -364,6 +367,9 @@ TEST_F(BrowserTest, ReportEmbedsAViewerPerModel) {
 
   Browser browser(*chromium_, out_);
   const std::vector<fs::path> viewers = CheckPage(browser, ctx.out_dir / "index.html", "report.png");
+  const std::string html = ReadTextFile(ctx.out_dir / "index.html");
+  EXPECT_NE(html.find("triage_thumb_000005.jpg"), std::string::npos);
+  EXPECT_NE(html.find("frame 5: relative sharpness 0.41 &lt; 0.6 &amp; &quot;blurred&quot;"), std::string::npos);
   ASSERT_EQ(viewers.size(), 1u) << "the report links one viewer per splat stage";
   CheckViewer(browser, viewers[0], "report_viewer.png");
 }

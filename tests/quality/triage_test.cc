@@ -13,6 +13,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/image.h"
 #include "core/parallel.h"
 #include "datasets/capture_log.h"
 #include "quality/synthetic.h"
@@ -282,6 +283,16 @@ TEST(Triage, RunsOnACaptureLog) {
   EXPECT_EQ(test::XmlError(svg), "");
   EXPECT_EQ(svg.find(" < "), std::string::npos);
   if (m["dropped_by_reason"].contains("blur")) EXPECT_NE(svg.find(" &lt; "), std::string::npos);
+  // A thumbnail per dropped frame (fewer than `thumbnails` here), none for the kept ones.
+  int thumbs = 0;
+  if (std::filesystem::exists(dir / "out" / "thumbs")) {
+    for (const auto& e : std::filesystem::directory_iterator(dir / "out" / "thumbs")) {
+      const cv::Mat t = ReadImage(e.path());
+      EXPECT_EQ(t.cols, options.thumbnail_width) << e.path();
+      ++thumbs;
+    }
+  }
+  EXPECT_EQ(thumbs, m["dropped"].get<int>());
   const std::string keep = ReadTextFile(dir / "out" / "keep.txt");
   const std::string csv = ReadTextFile(dir / "out" / "quality.csv");
   EXPECT_EQ(csv.substr(0, csv.find('\n')), "frame,niqe,niqe_norm,sharpness,relative_sharpness,keep,reason");

@@ -8,7 +8,9 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
+#include "capture/lidar.h"
 #include "core/camera.h"
+#include "core/fs.h"
 #include "core/image.h"
 #include "datasets/capture_log.h"
 #include "splatting/loss.h"
@@ -16,16 +18,6 @@
 
 namespace mavis {
 namespace {
-
-cv::Mat ToBgr8(const std::vector<float>& planar, int w, int h) {
-  cv::Mat out(h, w, CV_8UC3);
-  const std::size_t hw = std::size_t(w) * h;
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x)
-      for (int c = 0; c < 3; ++c)
-        out.at<cv::Vec3b>(y, x)[2 - c] = cv::saturate_cast<uchar>(255.0f * planar[c * hw + std::size_t(y) * w + x] + 0.5f);
-  return out;
-}
 
 // A capture log whose images went through an OpenCV lens: loading must undo the distortion.
 TEST(LoadTrainingData, CaptureLogIsUndistortedCachedAndSplit) {
@@ -60,7 +52,7 @@ TEST(LoadTrainingData, CaptureLogIsUndistortedCachedAndSplit) {
           map_y.at<float>(y, x) = float(camera.fy() * ray.y() + camera.cy());
         }
       cv::Mat distorted;
-      cv::remap(ToBgr8(image, w, h), distorted, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+      cv::remap(RenderToBgr8(image, w, h), distorted, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
       writer.AddFrame(f, distorted);
     }
     CaptureLog meta;
@@ -141,6 +133,76 @@ TEST(LoadTrainingData, CaptureLogIsUndistortedCachedAndSplit) {
   EXPECT_DOUBLE_EQ(half.views[0].camera.fx, 40.0);
   half.views[0].load_image(&image);
   EXPECT_EQ(image.size(), std::size_t(3 * (w / 2) * (h / 2)));
+}
+
+// A capture log without points initialises from its LiDAR scans (through rig.json and the camera
+// poses), keeping what the views see; without scans, from its sparse.ply.
+TEST(LoadTrainingData, CaptureLogInitialisesFromItsLidarScansElseItsSparsePoints) {
+  const auto root = std::filesystem::temp_directory_path() / "mavis_splatting_test" / "lidar";
+  std::filesystem::remove_all(root);
+  const int w = 32, h = 24;
+  const Rigid3d body_from_cam(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ())), Eigen::Vector3d(0.1, 0, 0));
+  const Rigid3d body_from_lidar(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitX())), Eigen::Vector3d(0, 0, 0.08));
+  // Seen by the cameras (around the origin), and one above them that no view sees.
+  // Off the 2 cm voxel boundaries, so rounding cannot split a point's six scans.
+  const std::vector<Eigen::Vector3d> seen = {{0.01, 0.01, 0.01}, {0.31, -0.19, 0.11}, {-0.25, 0.31, -0.09}, {0.11, 0.41, 0.21}};
+  const Eigen::Vector3d unseen(0, 0, 40);
+  auto write_log = [&](const std::filesystem::path& dir, bool lidar) {
+    CaptureLogWriter writer(dir);
+    std::filesystem::create_directories(writer.staging_dir() / "lidar");
+    CaptureLog meta;
+    for (int i = 0; i < 6; ++i) {
+      CaptureFrame f;
+      f.id = i, f.timestamp = 0.5 * i;
+      f.world_from_cam = testing::OrbitCamFromWorld(1.0 * i, 3.0, 0.3).Inverse();
+      writer.AddFrame(f, cv::Mat(h, w, CV_8UC3, cv::Scalar(40, 80, 120)));
+      if (!lidar) continue;
+      LidarFrame scan;  // one point of each target, at this frame's time
+      scan.start_time = scan.end_time = f.timestamp;
+      const Rigid3d lidar_from_world = (f.world_from_cam * body_from_cam.Inverse() * body_from_lidar).Inverse();
+      for (const Eigen::Vector3d& p : seen) scan.points.push_back((lidar_from_world * p).cast<float>());
+      scan.points.push_back((lidar_from_world * unseen).cast<float>());
+      scan.times.assign(scan.points.size(), f.timestamp);
+      scan.labels.assign(scan.points.size(), 0);
+      scan.instances.assign(scan.points.size(), -1);
+      meta.lidar.push_back(fmt::format("lidar/{:06d}.ply", i));
+      WriteLidarFrame(writer.staging_dir() / meta.lidar.back(), scan);
+    }
+    auto pose = [](const Rigid3d& p) {
+      return nlohmann::json{{"qw", p.rotation.w()}, {"qx", p.rotation.x()}, {"qy", p.rotation.y()}, {"qz", p.rotation.z()},
+                            {"tx", p.translation.x()}, {"ty", p.translation.y()}, {"tz", p.translation.z()}};
+    };
+    WriteFileAtomic(writer.staging_dir() / "rig.json",
+                    nlohmann::json{{"body_from_cam", pose(body_from_cam)}, {"body_from_lidar", pose(body_from_lidar)}}.dump());
+    meta.camera = Camera::Pinhole(w, h, 30, 30, w / 2.0 - 0.5, h / 2.0 - 0.5);
+    if (!lidar) meta.sparse_points = {{Eigen::Vector3d(0.1, 0.2, 0.3), {255, 0, 0}, -1.0}};
+    writer.Finish(meta);
+  };
+  write_log(root / "lidar_log", true);
+  SplatDataOptions o;
+  o.data = root / "lidar_log";
+  o.cache_dir = root / "cache";
+  const TrainingData data = LoadTrainingData(o);
+  ASSERT_EQ(data.points.size(), seen.size()) << data.points_source;  // six scans of each point, one voxel each
+  for (const Eigen::Vector3d& p : seen) {
+    const bool found = std::any_of(data.points.begin(), data.points.end(),
+                                   [&](const Eigen::Vector3f& q) { return (q.cast<double>() - p).norm() < 1e-5; });
+    EXPECT_TRUE(found) << p.transpose();
+  }
+  EXPECT_NE(data.points_source.find("LiDAR"), std::string::npos) << data.points_source;
+  o.lidar_points = 2;  // coarser voxels until at most two remain
+  const TrainingData few = LoadTrainingData(o);
+  EXPECT_LE(few.points.size(), 2u);
+  EXPECT_GE(few.points.size(), 1u);
+
+  write_log(root / "sparse_log", false);
+  o.data = root / "sparse_log";
+  const TrainingData sparse = LoadTrainingData(o);
+  ASSERT_EQ(sparse.points.size(), 1u);
+  EXPECT_TRUE(sparse.points[0].isApprox(Eigen::Vector3f(0.1f, 0.2f, 0.3f)));
+  ASSERT_EQ(sparse.colors.size(), 1u);
+  EXPECT_FLOAT_EQ(sparse.colors[0].x(), 1.0f);
+  EXPECT_NE(sparse.points_source.find("sparse.ply"), std::string::npos) << sparse.points_source;
 }
 
 }  // namespace

@@ -73,6 +73,28 @@ TEST(TrainSplat, NoOpacityResetAtTheEnd) {
 
 std::string FileBytes(const std::filesystem::path& path) { return ReadTextFile(path); }
 
+TEST(TrainSplat, NoDensificationInTheLastInterval) {
+  // Densification due on the last iteration (or within densify_every of it) would ship
+  // Gaussians that were never trained: the model must equal a run that stops densifying before.
+  const TrainingData data = SyntheticData(Truth(), 24, 64, 48);
+  SplatOptions o = SmallRun(150);  // densification due at 100 and at 150, the last iteration
+  o.max_gaussians = 0;
+  const auto due = TempDir("densify_due"), stopped = TempDir("densify_stopped");
+  const nlohmann::json m = TrainSplat(o, data, due);
+  o.densify_until = 149;
+  const nlohmann::json plain = TrainSplat(o, data, stopped);
+  EXPECT_EQ(m["gaussians"], plain["gaussians"]);
+  EXPECT_TRUE(FileBytes(due / "model.ply") == FileBytes(stopped / "model.ply"));
+  // Nor within an interval of the end: in a 130-iteration run the one due at 100 would leave
+  // its new Gaussians 30 steps, so the run equals one that stops densifying at 99.
+  o.iterations = 130, o.densify_until = 15000;
+  const auto late = TempDir("densify_late"), early = TempDir("densify_early");
+  TrainSplat(o, data, late);
+  o.densify_until = 99;
+  TrainSplat(o, data, early);
+  EXPECT_TRUE(FileBytes(late / "model.ply") == FileBytes(early / "model.ply"));
+}
+
 TEST(TrainSplat, ResumeEqualsAnUninterruptedRun) {
   const TrainingData data = SyntheticData(Truth(), 10, 48, 32);
   SplatOptions o = SmallRun(100);
@@ -215,6 +237,32 @@ TEST(TrainSplat, ProgressiveResolutionSchedule) {
   ASSERT_EQ(small.size(), 3u * 4 * 3);
   EXPECT_FLOAT_EQ(small[0], 0.5f);
   EXPECT_FLOAT_EQ(small[3], 6.5f);
+}
+
+TEST(HeldOutViews, NamesWinOverTheSplitAndUnknownNamesAreNamed) {
+  TrainingData data = SyntheticData(Truth(), 10, 16, 16);
+  SplatOptions o;
+  EXPECT_EQ(HeldOutViews(o, data), (std::vector<int>{0, 8}));  // every 8th
+  data.test = {3};
+  EXPECT_EQ(HeldOutViews(o, data), (std::vector<int>{3}));  // a view set's split wins over test_every
+  // Named views win over both, in view order, a repeated name once; the batch config sets them as JSON.
+  o = nlohmann::json{{"test_views", {"view7", "view2", "view7"}}}.get<SplatOptions>();
+  EXPECT_EQ(HeldOutViews(o, data), (std::vector<int>{2, 7}));
+  o.test_views = {"view1", "nosuch", "view99"};
+  try {
+    HeldOutViews(o, data);
+    FAIL() << "expected InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("2 views not in the data: nosuch, view99"), std::string::npos) << e.what();
+  }
+  o.test_views = {""};
+  EXPECT_THROW(o.Check(), InputError);
+  // The end of a run must train at full size: resolution_until 1 never would.
+  o = SplatOptions{};
+  o.resolution_until = 1.0;
+  EXPECT_THROW(o.Check(), InputError);
+  o.resolution_levels = 0;
+  EXPECT_NO_THROW(o.Check());
 }
 
 // Found by tests/fuzz (splat_checkpoint): a count of 2^62 + 1 floats passed the size check
