@@ -3,8 +3,11 @@
 #pragma once
 
 #include <cmath>
+#include <filesystem>
+#include <optional>
 
 #include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
 
 #include "core/rigid3.h"
 
@@ -26,5 +29,17 @@ inline Rigid3d BodyFromForwardCamera(double pitch_down_deg = 0.0,
 inline Rigid3d BodyFromLidar(double roll_deg = 0.0, const Eigen::Vector3d& offset = Eigen::Vector3d(0.0, 0.0, 0.08)) {
   return {Eigen::Quaterniond(Eigen::AngleAxisd(roll_deg * M_PI / 180.0, Eigen::Vector3d::UnitX())), offset};
 }
+
+// rig.json of a capture log: where the camera and the LiDAR sit in the body frame.
+struct SensorRig {
+  Rigid3d body_from_cam = BodyFromForwardCamera();
+  Rigid3d body_from_lidar = BodyFromLidar();
+};
+
+// {"body_from_cam": {qw, qx, qy, qz, tx, ty, tz}, "body_from_lidar": {...}}.
+nlohmann::json RigToJson(const SensorRig& rig);
+// LOG/rig.json; nullopt when the log has none; InputError naming the file and key when it is
+// not JSON or a pose lacks a number.
+std::optional<SensorRig> ReadRig(const std::filesystem::path& log_dir);
 
 }  // namespace mavis

@@ -189,14 +189,9 @@ CaptureSummary RunCapture(const Site& site, const Trajectory& world_from_cam, co
     }
   }
   // The rig, so consumers can relate camera, LiDAR and IMU (body) frames.
-  auto pose_json = [](const Rigid3d& p) {
-    return nlohmann::json{{"qw", p.rotation.w()}, {"qx", p.rotation.x()}, {"qy", p.rotation.y()}, {"qz", p.rotation.z()},
-                          {"tx", p.translation.x()}, {"ty", p.translation.y()}, {"tz", p.translation.z()}};
-  };
-  const nlohmann::json rig = {{"body_from_cam", pose_json(body_from_cam)},
-                              {"body_from_lidar", pose_json(body_from_lidar)},
-                              {"imu", "BMI088 model at the body origin, 200 Hz"},
-                              {"options", options}};
+  nlohmann::json rig = RigToJson({body_from_cam, body_from_lidar});
+  rig["imu"] = "BMI088 model at the body origin, 200 Hz";
+  rig["options"] = options;
   WriteFileAtomic(writer.staging_dir() / "rig.json", rig.dump(2) + "\n");
   std::vector<TimedPose> body;
   for (double t = world_from_body.start_time(); t <= world_from_body.end_time() + 1e-9; t += 0.02) {

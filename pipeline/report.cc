@@ -133,6 +133,46 @@ std::string TriageStrip(const fs::path& dir, const fs::path& report_dir, const s
   return out.empty() ? "" : "<p>Dropped frames:</p><div class=strip>" + out + "</div>\n";
 }
 
+// Refine's corrections (metrics "corrections"): how far the frames moved from their priors, as
+// two histograms (camera centres in mm, rotations in degrees) with the median and p95 marked.
+std::string CorrectionsSvg(const nlohmann::json& c) {
+  const double w = 360, h = 200, left = 40, bottom = 40, top = 30;
+  std::string svg = fmt::format(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" font-family=\"sans-serif\" "
+      "font-size=\"11\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n",
+      2 * w, h);
+  const struct {
+    const char *title, *histogram, *median, *p95;
+    double scale;
+    const char* unit;
+  } panels[] = {{"camera centre moved", "histogram_m", "median_m", "p95_m", 1000.0, "mm"},
+                {"rotation changed", "histogram_deg", "median_deg", "p95_deg", 1.0, "deg"}};
+  for (int k = 0; k < 2; ++k) {
+    const auto& p = panels[k];
+    const nlohmann::json& hist = c.at(p.histogram);
+    const std::vector<int> counts = hist.at("counts").get<std::vector<int>>();
+    const double top_value = hist.at("max").get<double>() * p.scale;
+    const int most = std::max(1, *std::max_element(counts.begin(), counts.end()));
+    const double x0 = k * w + left, plot_w = w - left - 20, plot_h = h - top - bottom;
+    const double bar = plot_w / counts.size();
+    svg += fmt::format("<text x=\"{}\" y=\"18\" font-weight=\"bold\">{} ({}), {} frames: median {:.3g}, p95 {:.3g}</text>\n",
+                       x0, p.title, p.unit, c.value("frames", 0), c.value(p.median, 0.0) * p.scale,
+                       c.value(p.p95, 0.0) * p.scale);
+    for (std::size_t b = 0; b < counts.size(); ++b) {
+      const double bh = plot_h * counts[b] / most;
+      svg += fmt::format("<rect x=\"{:.1f}\" y=\"{:.1f}\" width=\"{:.1f}\" height=\"{:.1f}\" fill=\"#4a7ab8\"><title>{}"
+                         " frames in [{:.3g}, {:.3g}] {}</title></rect>\n",
+                         x0 + b * bar + 1, top + plot_h - bh, bar - 2, bh, counts[b], top_value * b / counts.size(),
+                         top_value * (b + 1) / counts.size(), p.unit);
+    }
+    svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"#333\"/>\n", x0, top + plot_h, x0 + plot_w);
+    svg += fmt::format("<text x=\"{}\" y=\"{}\">0</text><text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:.3g} {}</text>\n",
+                       x0, top + plot_h + 14, x0 + plot_w, top + plot_h + 14, top_value, p.unit);
+    svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{}</text>\n", x0 - 4, top + 10, most);
+  }
+  return svg + "</svg>\n";
+}
+
 // The antimatter15 .splat layout Spark reads: float32 x y z, float32 scale (not log) x3, uint8
 // r g b a, uint8 quaternion w x y z as round(q * 128 + 128).
 std::string SplatBytes(const Gaussians& g) {
@@ -261,6 +301,13 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
     for (const auto& img : images) imgs += fmt::format("<img src=\"{0}\" alt=\"{0}\">", EscapeMarkup(img));
     if (r.type != "splat") {
       const std::string strip = r.type == "triage" ? TriageStrip(r.dir, ctx.out_dir, prefix) : "";
+      const nlohmann::json corrections = metrics.value("corrections", nlohmann::json::object());
+      if (r.type == "refine" && corrections.value("frames", 0) > 0 && corrections.contains("histogram_m") &&
+          corrections.contains("histogram_deg")) {
+        const std::string name = prefix + "corrections.svg";
+        WriteFileAtomic(ctx.out_dir / name, CorrectionsSvg(corrections));
+        imgs += fmt::format("<img src=\"{0}\" alt=\"pose corrections\">", EscapeMarkup(name));
+      }
       if (!imgs.empty() || !strip.empty())
         figures += fmt::format("<h3>{}</h3>\n<div class=figs>{}</div>\n{}", EscapeMarkup(r.id), imgs, strip);
       continue;

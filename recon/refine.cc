@@ -73,6 +73,32 @@ nlohmann::json ErrorStats(const std::vector<double>& metres, const std::vector<d
           {"median_deg", Quantile(degrees, 0.5)}, {"p95_deg", Quantile(degrees, 0.95)}};
 }
 
+// How far refine moved the refined frames from their priors (camera centres, m; rotations,
+// deg): quantiles and a 12-bin histogram from 0 to the largest, what a user without ground
+// truth can judge a refinement by.
+nlohmann::json Corrections(const Reconstruction& rec) {
+  std::vector<double> metres, degrees;
+  for (const RefineImage& im : rec.images) {
+    if (!im.refined) continue;
+    const Rigid3d prior = im.prior_cam_from_world.Inverse(), refined = im.cam_from_world.Inverse();
+    metres.push_back((prior.translation - refined.translation).norm());
+    degrees.push_back(RotationAngleDeg(prior.rotation, refined.rotation));
+  }
+  if (metres.empty()) return {{"frames", 0}};
+  const auto histogram = [](const std::vector<double>& v) {
+    constexpr int kBins = 12;
+    const double top = *std::max_element(v.begin(), v.end());
+    std::vector<int> counts(kBins, 0);
+    for (double x : v) ++counts[top > 0 ? std::min(kBins - 1, static_cast<int>(x / top * kBins)) : 0];
+    return nlohmann::json{{"max", top}, {"counts", counts}};
+  };
+  nlohmann::json out = ErrorStats(metres, degrees);
+  out["frames"] = metres.size();
+  out["histogram_m"] = histogram(metres);
+  out["histogram_deg"] = histogram(degrees);
+  return out;
+}
+
 // Errors after the similarity (Umeyama) that best maps the refined camera centres onto the true
 // ones. Bundle adjustment fixes its gauge only through the priors: with perturbed priors the
 // whole solution may sit slightly turned, shifted and scaled, which says nothing of its shape.
@@ -483,6 +509,7 @@ nlohmann::json RunRefine(const RefineOptions& given, const fs::path& log_dir, co
       {"reprojection", refinement.reprojection.ToJson()},
       {"refinement", refinement.ToJson()},
       {"instances", instance_metrics}};
+  metrics["corrections"] = Corrections(rec);
   std::vector<double> pm, pd, rm, rd;
   for (std::size_t i = 0; i < frames.size(); ++i) {
     if (!frames[i].world_from_cam_gt) continue;

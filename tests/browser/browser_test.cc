@@ -34,6 +34,7 @@
 #include "pipeline/report.h"
 #include "quality/triage.h"
 #include "splatting/gaussians.h"
+#include "tests/xml_check.h"
 
 namespace mavis {
 namespace {
@@ -348,7 +349,10 @@ TEST_F(BrowserTest, ReportEmbedsAViewerPerModel) {
   for (const FrameQuality& f : frames)
     if (!f.keep) WriteImage(triage / "thumbs" / fmt::format("{:06d}.jpg", f.frame), cv::Mat(90, 160, CV_8UC3, cv::Scalar(90, 90, 200)));
   const fs::path refine = work / "refine" / std::string(64, 'b'), splat = work / "splat" / "7" / std::string(64, 'c');
-  WriteManifest(refine, "refine", "refine", json::object());
+  const json corrections = {{"frames", 30}, {"median_m", 0.004}, {"p95_m", 0.011}, {"median_deg", 0.05},
+                            {"p95_deg", 0.2}, {"histogram_m", {{"max", 0.02}, {"counts", {9, 8, 6, 3, 2, 1, 0, 0, 0, 0, 0, 1}}}},
+                            {"histogram_deg", {{"max", 0.3}, {"counts", {12, 9, 5, 2, 1, 0, 0, 0, 0, 0, 0, 1}}}}};
+  WriteManifest(refine, "refine", "refine", {{"metrics", {{"corrections", corrections}}}});
   WriteFileAtomic(refine / "views" / "7.json", ViewSet().dump(2));
   WriteManifest(splat, "splat/7", "splat",
                 {{"inputs", {{"refine", {{"stage", "refine"}, {"key", std::string(64, 'b')}}}}},
@@ -368,6 +372,8 @@ TEST_F(BrowserTest, ReportEmbedsAViewerPerModel) {
   Browser browser(*chromium_, out_);
   const std::vector<fs::path> viewers = CheckPage(browser, ctx.out_dir / "index.html", "report.png");
   const std::string html = ReadTextFile(ctx.out_dir / "index.html");
+  ASSERT_TRUE(fs::exists(ctx.out_dir / "refine_corrections.svg"));
+  EXPECT_EQ(test::XmlError(ReadTextFile(ctx.out_dir / "refine_corrections.svg")), "");
   EXPECT_NE(html.find("triage_thumb_000005.jpg"), std::string::npos);
   EXPECT_NE(html.find("frame 5: relative sharpness 0.41 &lt; 0.6 &amp; &quot;blurred&quot;"), std::string::npos);
   ASSERT_EQ(viewers.size(), 1u) << "the report links one viewer per splat stage";

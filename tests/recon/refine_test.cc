@@ -114,6 +114,15 @@ TEST_F(RefineStage, RefinesRenderedCaptureAndWritesOutputs) {
   EXPECT_EQ(m["unrefined"][0]["reason"], "no features");
   EXPECT_EQ(m["unrefined"][1]["frame"], 10);
   EXPECT_EQ(m["refined"], 34);
+  // The corrections (what a user without ground truth judges a refinement by): every refined
+  // frame counted once, about as far as its prior was off (priors 5 cm / 1 deg RMS here).
+  const nlohmann::json& c = m["corrections"];
+  EXPECT_EQ(c["frames"], 34);
+  int counted = 0;
+  for (int n : c["histogram_m"]["counts"]) counted += n;
+  EXPECT_EQ(counted, 34);
+  EXPECT_GT(c["median_m"].get<double>(), 0.5 * prior["median_m"].get<double>());
+  EXPECT_LT(c["median_m"].get<double>(), 2.0 * prior["median_m"].get<double>());
 
   EXPECT_NE(m["unrefined"][1]["reason"].get<std::string>().find("a prior far off"), std::string::npos)
       << m["unrefined"][1]["reason"];
