@@ -14,6 +14,7 @@
 #include "core/fs.h"
 #include "core/log.h"
 #include "core/parallel.h"
+#include "core/voxel.h"
 #include "datasets/tum.h"
 
 namespace mavis {
@@ -27,9 +28,10 @@ struct Voxel {
   std::array<std::int32_t, 5> instance{-1, -1, -1, -1, -1};
 };
 
-std::uint64_t VoxelKey(const Eigen::Vector3f& p, float inv) {
-  const auto q = [&](float v) { return static_cast<std::uint64_t>(static_cast<std::int64_t>(std::floor(v * inv)) + (1 << 20)) & 0x1FFFFF; };
-  return q(p.x()) | (q(p.y()) << 21) | (q(p.z()) << 42);
+// The shared voxel key (core/voxel.h) of a point, its index rounded in float as the survey always did.
+std::uint64_t KeyOf(const Eigen::Vector3f& p, float inv) {
+  const auto q = [&](float v) { return static_cast<std::int64_t>(std::floor(v * inv)); };
+  return VoxelKey(q(p.x()), q(p.y()), q(p.z()));
 }
 
 std::vector<TimedPose> ToTimedPoses(const Trajectory& trajectory, double dt) {
@@ -125,7 +127,7 @@ SurveyResult RunSurvey(const Site& site, const SurveyOptions& options) {
         // Registered with the estimate at the point's own time (the estimator de-skews).
         const Rigid3d pose = estimate_lidar.Sample(frame.times[i]);
         registered[i] = (pose * frame.points[i].cast<double>()).cast<float>();
-        order[i] = {VoxelKey(registered[i], inv), static_cast<std::uint32_t>(i)};
+        order[i] = {KeyOf(registered[i], inv), static_cast<std::uint32_t>(i)};
       }
     }, 1024);
     // Ties in point order: the instance of a label is that of its last point, as in time order.

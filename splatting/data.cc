@@ -14,13 +14,15 @@
 #include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
+#include "capture/lidar.h"
+#include "capture/rig.h"
+#include "capture/trajectory.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/hash.h"
 #include "core/image.h"
 #include "core/ply.h"
-#include "capture/lidar.h"
-#include "capture/trajectory.h"
+#include "core/voxel.h"
 #include "datasets/capture_log.h"
 #include "datasets/colmap.h"
 #include "datasets/nerfstudio.h"
@@ -159,16 +161,6 @@ std::string SanitisedName(const std::string& path) {
   return name;
 }
 
-// A pose object of rig.json: {qw, qx, qy, qz, tx, ty, tz}.
-Rigid3d RigPose(const nlohmann::json& rig, const char* key, const std::string& where) {
-  MAVIS_CHECK_INPUT(rig.contains(key), "{}: no '{}'", where, key);
-  const nlohmann::json& j = rig[key];
-  for (const char* k : {"qw", "qx", "qy", "qz", "tx", "ty", "tz"})
-    MAVIS_CHECK_INPUT(j.contains(k) && j[k].is_number(), "{}: {} has no number '{}'", where, key, k);
-  return {Eigen::Quaterniond(j["qw"].get<double>(), j["qx"].get<double>(), j["qy"].get<double>(), j["qz"].get<double>()).normalized(),
-          Eigen::Vector3d(j["tx"].get<double>(), j["ty"].get<double>(), j["tz"].get<double>())};
-}
-
 // Whether any view's camera sees `p` (in front of it, inside the image; occlusion unknown).
 bool SeenByAView(const Eigen::Vector3d& p, const std::vector<TrainingView>& views) {
   for (const TrainingView& v : views) {
@@ -188,14 +180,12 @@ bool SeenByAView(const Eigen::Vector3d& p, const std::vector<TrainingView>& view
 std::string LidarPoints(const std::filesystem::path& dir, const CaptureLog& log, const std::vector<TrainingView>& views,
                         int max_points, TrainingData* data) {
   if (log.lidar.empty() || log.frames.empty() || views.empty()) return {};
-  const std::filesystem::path rig_path = dir / "rig.json";
-  if (!std::filesystem::is_regular_file(rig_path)) {
+  const std::optional<SensorRig> rig = ReadRig(dir);
+  if (!rig) {
     spdlog::warn("splat: {} has {} LiDAR scans but no rig.json; not using them", dir.string(), log.lidar.size());
     return {};
   }
-  const nlohmann::json rig = nlohmann::json::parse(ReadTextFile(rig_path), nullptr, false);
-  MAVIS_CHECK_INPUT(rig.is_object(), "{}: not JSON", rig_path.string());
-  const Rigid3d cam_from_lidar = RigPose(rig, "body_from_cam", rig_path.string()).Inverse() * RigPose(rig, "body_from_lidar", rig_path.string());
+  const Rigid3d cam_from_lidar = rig->body_from_cam.Inverse() * rig->body_from_lidar;
   std::vector<const CaptureFrame*> frames;
   for (const CaptureFrame& f : log.frames) frames.push_back(&f);
   std::sort(frames.begin(), frames.end(), [](const CaptureFrame* a, const CaptureFrame* b) { return a->timestamp < b->timestamp; });
@@ -218,11 +208,12 @@ std::string LidarPoints(const std::filesystem::path& dir, const CaptureLog& log,
   std::vector<Eigen::Vector3d> centroids;
   double voxel = 0.02;
   for (;; voxel *= 1.25) {
-    std::unordered_map<std::int64_t, std::pair<Eigen::Vector3d, int>> cells;
+    std::unordered_map<std::uint64_t, std::pair<Eigen::Vector3d, int>> cells;
     for (const Eigen::Vector3d& p : world) {
-      // 21 bits a coordinate: exact for 2^20 voxels each side of the origin (20 km at 2 cm).
-      const Eigen::Array3d c = (p / voxel).array().floor().max(-1048576.0).min(1048575.0) + 1048576.0;
-      const std::int64_t key = (std::int64_t(c[0]) << 42) | (std::int64_t(c[1]) << 21) | std::int64_t(c[2]);
+      // Exact for 2^20 voxels each side of the origin (20 km at 2 cm); points beyond share the edge voxels.
+      const double edge = double(kVoxelKeyBias);
+      const Eigen::Array3d c = (p / voxel).array().floor().max(-edge).min(edge - 1);
+      const std::uint64_t key = VoxelKey(std::int64_t(c[0]), std::int64_t(c[1]), std::int64_t(c[2]));
       auto& cell = cells.try_emplace(key, Eigen::Vector3d::Zero(), 0).first->second;
       cell.first += p, ++cell.second;
     }

@@ -23,6 +23,7 @@
 #include "core/fs.h"
 #include "core/image.h"
 #include "core/log.h"
+#include "core/voxel.h"
 #include "splatting/adam.h"
 #include "splatting/density.h"
 #include "splatting/loss.h"
@@ -144,8 +145,9 @@ std::vector<float> NeighbourDistance2(const std::vector<Eigen::Vector3f>& pts) {
   for (const auto& p : pts) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
   const Eigen::Vector3f size = (hi - lo).cwiseMax(1e-6f);
   const float cell = std::max(1e-6f, std::cbrt(size.prod() / float(n)) * 2.0f);
-  auto key = [&](int x, int y, int z) { return (std::int64_t(x) * 73856093) ^ (std::int64_t(y) * 19349663) ^ (std::int64_t(z) * 83492791); };
-  std::unordered_map<std::int64_t, std::vector<std::uint32_t>> grid;
+  // Cells counted from `lo`, a few points each.
+  auto key = [](int x, int y, int z) { return VoxelKey(x, y, z); };
+  std::unordered_map<std::uint64_t, std::vector<std::uint32_t>> grid;
   auto coord = [&](const Eigen::Vector3f& p) { return ((p - lo) / cell).array().floor().cast<int>().eval(); };
   for (std::size_t i = 0; i < n; ++i) {
     const auto c = coord(pts[i]);
@@ -280,6 +282,7 @@ class Reader {
     v->resize(n);
     Bytes(v->data(), n * sizeof(T));
   }
+  bool AtEnd() const { return pos_ == data_.size(); }
 
  private:
   std::string data_;
@@ -311,9 +314,12 @@ Checkpoint ReadCheckpoint(const std::filesystem::path& path) {
   r.Vector(&rng);
   c.rng.assign(rng.begin(), rng.end());
   if (version >= 2) r.Vector(&c.poses);
+  MAVIS_CHECK_INPUT(r.AtEnd(), "{}: checkpoint has bytes after its last field", path.string());
+  // Every per-Gaussian array, of the model and of both Adam moments, as long as the model says.
   const std::size_t n = c.model.size();
-  bool consistent = c.adam.m.size() == n && c.adam.v.size() == n && c.stats.count.size() == n;
-  c.model.ForEachGroup([&](const std::vector<float>& v, int k) { consistent = consistent && v.size() == n * k; });
+  bool consistent = c.stats.count.size() == n && c.stats.grad_accum.size() == n && c.stats.max_radius.size() == n;
+  for (Gaussians* g : {&c.model, &c.adam.m, &c.adam.v})
+    g->ForEachGroup([&](const std::vector<float>& v, int k) { consistent = consistent && v.size() == n * k; });
   MAVIS_CHECK_INPUT(consistent, "{}: checkpoint arrays disagree in size", path.string());
   return c;
 }
@@ -529,6 +535,11 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
   std::mt19937_64 rng(options.seed);
   if (options.resume && std::filesystem::exists(checkpoint_path)) {
     state = ReadCheckpoint(checkpoint_path);
+    for (int v : state.queue) {
+      MAVIS_CHECK_INPUT(std::find(train.begin(), train.end(), v) != train.end(),
+                        "{}: checkpoint's view queue names view {}, not a training view of these data ({} views)",
+                        checkpoint_path.string(), v, data.views.size());
+    }
     std::istringstream(state.rng) >> rng;
     spdlog::info("splat: resuming {} at iteration {} with {} Gaussians", checkpoint_path.string(), state.iteration, state.model.size());
   } else {

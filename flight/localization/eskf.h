@@ -70,6 +70,11 @@ struct MeasurementSystem {
   int count = 0;        // residuals used
   double cost = 0.0;    // Σ r²
   bool provisional = false;  // a coarse linearisation (e.g. a wide outlier gate): its step never ends the iteration
+  // Adds another part's normal equations (chunks of one linearisation, summed in a fixed order).
+  MeasurementSystem& operator+=(const MeasurementSystem& o) {
+    hessian += o.hessian, gradient += o.gradient, cost += o.cost, count += o.count;
+    return *this;
+  }
 };
 using Linearizer = std::function<MeasurementSystem(const Rigid3d& world_from_body)>;
 

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <ctime>
+#include <optional>
 #include <random>
 #include <unordered_set>
 
@@ -14,6 +15,7 @@
 #include "capture/trajectory.h"
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/voxel.h"
 #include "datasets/mesh_sampling.h"
 #include "datasets/point_cloud.h"
 #include "datasets/site.h"
@@ -97,9 +99,7 @@ std::vector<std::size_t> ThinScan(const LidarFrame& frame, const LocalizationOpt
     const Eigen::Vector3f& p = frame.points[i];
     if (!p.allFinite() || p.squaredNorm() < min_range2) continue;
     const Eigen::Vector3f c = (p * inv).array().floor();
-    const std::uint64_t key = (std::uint64_t(std::int64_t(c.x()) + (1 << 20)) & 0x1fffff) |
-                              ((std::uint64_t(std::int64_t(c.y()) + (1 << 20)) & 0x1fffff) << 21) |
-                              ((std::uint64_t(std::int64_t(c.z()) + (1 << 20)) & 0x1fffff) << 42);
+    const std::uint64_t key = VoxelKey(std::int64_t(c.x()), std::int64_t(c.y()), std::int64_t(c.z()));
     if (seen.insert(key).second) kept.push_back(i);
   }
   if (kept.size() > static_cast<std::size_t>(o.max_scan_points)) {
@@ -108,14 +108,6 @@ std::vector<std::size_t> ThinScan(const LidarFrame& frame, const LocalizationOpt
     kept.swap(strided);
   }
   return kept;
-}
-
-Rigid3d PoseFromJson(const nlohmann::json& j, const std::string& where) {
-  for (const char* key : {"qw", "qx", "qy", "qz", "tx", "ty", "tz"}) {
-    MAVIS_CHECK_INPUT(j.contains(key) && j[key].is_number(), "{}: missing number '{}'", where, key);
-  }
-  return {Eigen::Quaterniond(j["qw"].get<double>(), j["qx"].get<double>(), j["qy"].get<double>(), j["qz"].get<double>()),
-          Eigen::Vector3d(j["tx"].get<double>(), j["ty"].get<double>(), j["tz"].get<double>())};
 }
 
 Trajectory ToTrajectory(const std::vector<TimedPose>& poses) {
@@ -326,22 +318,11 @@ nlohmann::json RunLocalization(const LocalizationOptions& options, const fs::pat
                       "{}: timestamps must increase, row {} has {} after {}", (log_dir / "imu.csv").string(), i + 2,
                       log.imu[i].timestamp, log.imu[i - 1].timestamp);
   }
-  Rigid3d body_from_lidar = BodyFromLidar(), body_from_cam = BodyFromForwardCamera();
-  if (fs::is_regular_file(log_dir / "rig.json")) {
-    const std::string where = (log_dir / "rig.json").string();
-    nlohmann::json rig;
-    try {
-      rig = nlohmann::json::parse(ReadTextFile(log_dir / "rig.json"));
-    } catch (const nlohmann::json::exception& e) {
-      ThrowInput("{}: not JSON: {}", where, e.what());
-    }
-    MAVIS_CHECK_INPUT(rig.contains("body_from_lidar") && rig.contains("body_from_cam"),
-                      "{}: needs body_from_lidar and body_from_cam", where);
-    body_from_lidar = PoseFromJson(rig["body_from_lidar"], where + ": body_from_lidar");
-    body_from_cam = PoseFromJson(rig["body_from_cam"], where + ": body_from_cam");
-  } else {
-    spdlog::warn("localize: {} has no rig.json, using the simulator's rig (capture/rig.h)", log_dir.string());
-  }
+  // The simulator's rig (capture/rig.h) when the log has no rig.json.
+  const std::optional<SensorRig> logged_rig = ReadRig(log_dir);
+  if (!logged_rig) spdlog::warn("localize: {} has no rig.json, using the simulator's rig (capture/rig.h)", log_dir.string());
+  const SensorRig rig = logged_rig.value_or(SensorRig{});
+  const Rigid3d body_from_lidar = rig.body_from_lidar, body_from_cam = rig.body_from_cam;
   const fs::path body_gt_path = log_dir / "body_gt.tum";
   std::vector<TimedPose> body_gt;
   if (fs::is_regular_file(body_gt_path)) body_gt = ReadTum(body_gt_path);

@@ -10,18 +10,10 @@
 
 #include "core/error.h"
 #include "core/parallel.h"
+#include "core/voxel.h"
 
 namespace mavis {
 namespace {
-
-constexpr int kKeyBits = 21;
-constexpr std::int64_t kKeyOffset = std::int64_t(1) << (kKeyBits - 1);
-
-std::uint64_t PackKey(std::int64_t x, std::int64_t y, std::int64_t z) {
-  const std::uint64_t mask = (std::uint64_t(1) << kKeyBits) - 1;
-  return (std::uint64_t(x + kKeyOffset) & mask) | ((std::uint64_t(y + kKeyOffset) & mask) << kKeyBits) |
-         ((std::uint64_t(z + kKeyOffset) & mask) << (2 * kKeyBits));
-}
 
 struct VoxelSum {
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -42,7 +34,7 @@ void PlaneMapOptions::Check() const {
 
 std::uint64_t PlaneMap::Key(const Eigen::Vector3d& p) const {
   const Eigen::Vector3d c = (p / options_.voxel).array().floor();
-  return PackKey(static_cast<std::int64_t>(c.x()), static_cast<std::int64_t>(c.y()), static_cast<std::int64_t>(c.z()));
+  return VoxelKey(static_cast<std::int64_t>(c.x()), static_cast<std::int64_t>(c.y()), static_cast<std::int64_t>(c.z()));
 }
 
 PlaneMap::PlaneMap(const std::vector<Eigen::Vector3f>& points_in_world, const PlaneMapOptions& options)
@@ -74,10 +66,7 @@ PlaneMap::PlaneMap(const std::vector<Eigen::Vector3f>& points_in_world, const Pl
     eig.computeDirect(cov);
     const Eigen::Vector3d lambda = eig.eigenvalues();  // ascending
     if (!(lambda(1) > 0) || lambda(0) > options_.max_planarity * lambda(1)) continue;
-    const std::int64_t mask = (std::int64_t(1) << kKeyBits) - 1;
-    const Eigen::Vector3d corner(double(std::int64_t(key & mask) - kKeyOffset),
-                                 double(std::int64_t((key >> kKeyBits) & mask) - kKeyOffset),
-                                 double(std::int64_t((key >> (2 * kKeyBits)) & mask) - kKeyOffset));
+    const Eigen::Vector3d corner = VoxelIndexOfKey(key).cast<double>();
     index_.emplace(key, static_cast<std::uint32_t>(means_.size()));
     means_.push_back(corner * options_.voxel + mean_local);
     normals_.push_back(eig.eigenvectors().col(0).normalized());
@@ -125,12 +114,7 @@ MeasurementSystem PlaneMap::Linearize(const std::vector<Eigen::Vector3d>& points
     }
   });
   MeasurementSystem total;
-  for (const MeasurementSystem& s : partial) {
-    total.hessian += s.hessian;
-    total.gradient += s.gradient;
-    total.cost += s.cost;
-    total.count += s.count;
-  }
+  for (const MeasurementSystem& part : partial) total += part;
   const Matrix6d full = total.hessian.selfadjointView<Eigen::Upper>();
   total.hessian = full;
   return total;

@@ -25,6 +25,7 @@
 #include "core/error.h"
 #include "core/parallel.h"
 #include "core/stats.h"
+#include "core/voxel.h"
 
 namespace mavis {
 
@@ -101,8 +102,9 @@ Voxels Voxelize(const std::vector<Eigen::Vector3f>& points, const std::vector<st
   for (std::size_t i = 0; i < points.size(); ++i) {
     if (!use[i]) continue;
     const Eigen::Vector3f c = ((points[i] - lo) / static_cast<float>(size)).array().floor();
-    const auto k = [](float x) { return static_cast<std::uint64_t>(std::clamp(x, 0.0f, 2097151.0f)); };
-    keys.emplace_back(k(c.x()) | k(c.y()) << 21 | k(c.z()) << 42, static_cast<std::uint32_t>(i));
+    // Non-negative from `lo`, clamped to the key's 21 bits (so the bias is taken off again).
+    const auto k = [](float x) { return static_cast<std::int64_t>(std::clamp(x, 0.0f, 2097151.0f)) - kVoxelKeyBias; };
+    keys.emplace_back(VoxelKey(k(c.x()), k(c.y()), k(c.z())), static_cast<std::uint32_t>(i));
   }
   std::sort(keys.begin(), keys.end());
   for (std::size_t a = 0; a < keys.size();) {

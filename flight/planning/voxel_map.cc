@@ -10,7 +10,7 @@ namespace mavis {
 VoxelMap::VoxelMap(double resolution) : resolution_(resolution), inv_resolution_(1.0 / resolution) {
   MAVIS_CHECK_INPUT(resolution > 0, "voxel map: resolution must be positive, got {}", resolution);
   bits_ = 10;
-  keys_.assign(std::size_t{1} << bits_, kEmpty);
+  keys_.assign(std::size_t{1} << bits_, kNoVoxelKey);
   states_.assign(keys_.size(), 0);
 }
 
@@ -19,7 +19,7 @@ void VoxelMap::Reserve(std::size_t voxels) {
 }
 
 void VoxelMap::Clear() {
-  std::fill(keys_.begin(), keys_.end(), kEmpty);
+  std::fill(keys_.begin(), keys_.end(), kNoVoxelKey);
   size_ = 0;
   lo_ = Eigen::Vector3i::Constant(1);
   hi_ = Eigen::Vector3i::Zero();
@@ -43,14 +43,14 @@ Eigen::Vector3d VoxelMap::Centre(const Eigen::Vector3i& index) const {
 
 void VoxelMap::Set(const Eigen::Vector3i& index, VoxelState state) {
   if (2 * (size_ + 1) > keys_.size()) Grow();
-  const std::uint64_t key = Pack(index);
+  const std::uint64_t key = VoxelKey(index);
   const std::size_t mask = keys_.size() - 1;
-  for (std::size_t b = Bucket(index);; b = (b + 1) & mask) {
+  for (std::size_t b = VoxelBucket(index, bits_);; b = (b + 1) & mask) {
     if (keys_[b] == key) {
       states_[b] = static_cast<std::uint8_t>(state);
       return;
     }
-    if (keys_[b] == kEmpty) {
+    if (keys_[b] == kNoVoxelKey) {
       keys_[b] = key;
       states_[b] = static_cast<std::uint8_t>(state);
       if (size_++ == 0) lo_ = hi_ = index;
@@ -65,13 +65,13 @@ void VoxelMap::Grow() {
   std::vector<std::uint64_t> old_keys = std::move(keys_);
   std::vector<std::uint8_t> old_states = std::move(states_);
   ++bits_;
-  keys_.assign(std::size_t{1} << bits_, kEmpty);
+  keys_.assign(std::size_t{1} << bits_, kNoVoxelKey);
   states_.assign(keys_.size(), 0);
   const std::size_t mask = keys_.size() - 1;
   for (std::size_t i = 0; i < old_keys.size(); ++i) {
-    if (old_keys[i] == kEmpty) continue;
-    std::size_t b = Bucket(Unpack(old_keys[i]));
-    while (keys_[b] != kEmpty) b = (b + 1) & mask;
+    if (old_keys[i] == kNoVoxelKey) continue;
+    std::size_t b = VoxelBucket(VoxelIndexOfKey(old_keys[i]), bits_);
+    while (keys_[b] != kNoVoxelKey) b = (b + 1) & mask;
     keys_[b] = old_keys[i];
     states_[b] = old_states[i];
   }

@@ -8,14 +8,16 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "core/voxel.h"
+
 namespace mavis {
 
 // The paper's values 0 / 1 / 2; kUnknown is a voxel the map has never seen.
 enum class VoxelState : std::uint8_t { kFree = 0, kOccupied = 1, kInflated = 2, kUnknown = 255 };
 
 // Open-addressing hash table keyed by the voxel index L = floor(p / r). The bucket comes from
-// the paper's hash_Index = L_x + L_y·n_x + L_z·n_x·n_y (n_x = 73856093, n_y = 83492791), spread by a
-// multiplicative mix; the full index is stored so distinct voxels never alias.
+// the paper's hash_Index (core/voxel.h's VoxelBucket); the full index is stored (VoxelKey) so
+// distinct voxels never alias.
 class VoxelMap {
  public:
   explicit VoxelMap(double resolution = 0.1);
@@ -27,22 +29,18 @@ class VoxelMap {
 
   Eigen::Vector3i Index(const Eigen::Vector3d& p) const;
   Eigen::Vector3d Centre(const Eigen::Vector3i& index) const;
-  static std::uint64_t HashIndex(const Eigen::Vector3i& l) {
-    // Unsigned arithmetic: the paper's sum, wrapping instead of overflowing.
-    return static_cast<std::uint64_t>(static_cast<std::int64_t>(l.x())) +
-           static_cast<std::uint64_t>(static_cast<std::int64_t>(l.y())) * kNx +
-           static_cast<std::uint64_t>(static_cast<std::int64_t>(l.z())) * kNx * kNy;
-  }
+  // The paper's hash_Index (core/voxel.h's VoxelHash), kept here as the map's public name for it.
+  static std::uint64_t HashIndex(const Eigen::Vector3i& l) { return VoxelHash(l); }
 
   VoxelState Get(const Eigen::Vector3i& index) const {
     if (closed_ && ((index.array() < bound_lo_.array()).any() || (index.array() > bound_hi_.array()).any()))
       return VoxelState::kOccupied;
-    const std::uint64_t key = Pack(index);
+    const std::uint64_t key = VoxelKey(index);
     const std::size_t mask = keys_.size() - 1;
-    for (std::size_t b = Bucket(index);; b = (b + 1) & mask) {
+    for (std::size_t b = VoxelBucket(index, bits_);; b = (b + 1) & mask) {
       const std::uint64_t k = keys_[b];
       if (k == key) return static_cast<VoxelState>(states_[b]);
-      if (k == kEmpty) return VoxelState::kUnknown;
+      if (k == kNoVoxelKey) return VoxelState::kUnknown;
     }
   }
   VoxelState Get(const Eigen::Vector3d& p) const { return Get(Index(p)); }
@@ -80,26 +78,10 @@ class VoxelMap {
   template <typename F>
   void ForEach(F&& f) const {  // f(Eigen::Vector3i index, VoxelState state)
     for (std::size_t i = 0; i < keys_.size(); ++i)
-      if (keys_[i] != kEmpty) f(Unpack(keys_[i]), static_cast<VoxelState>(states_[i]));
+      if (keys_[i] != kNoVoxelKey) f(VoxelIndexOfKey(keys_[i]), static_cast<VoxelState>(states_[i]));
   }
 
  private:
-  static constexpr std::uint64_t kEmpty = 0;
-  static constexpr std::uint64_t kNx = 73856093ull;
-  static constexpr std::uint64_t kNy = 83492791ull;
-  static constexpr int kBias = 1 << 20;  // 21 bits per axis: ±104 km at 0.1 m
-  static std::uint64_t Pack(const Eigen::Vector3i& l) {
-    return (std::uint64_t{1} << 63) | (static_cast<std::uint64_t>(l.x() + kBias) << 42) |
-           (static_cast<std::uint64_t>(l.y() + kBias) << 21) | static_cast<std::uint64_t>(l.z() + kBias);
-  }
-  static Eigen::Vector3i Unpack(std::uint64_t key) {
-    constexpr std::uint64_t mask = (std::uint64_t{1} << 21) - 1;
-    return Eigen::Vector3i(static_cast<int>((key >> 42) & mask) - kBias, static_cast<int>((key >> 21) & mask) - kBias,
-                           static_cast<int>(key & mask) - kBias);
-  }
-  std::size_t Bucket(const Eigen::Vector3i& index) const {
-    return static_cast<std::size_t>((HashIndex(index) * 0x9E3779B97F4A7C15ull) >> (64 - bits_));
-  }
   void Grow();
 
   double resolution_;

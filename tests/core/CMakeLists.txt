@@ -1,1 +1,1 @@
-mavis_test(core_test SOURCES camera_test.cc ply_test.cc fs_test.cc stats_test.cc image_test.cc DEPS mavis_core)
+mavis_test(core_test SOURCES camera_test.cc ply_test.cc fs_test.cc stats_test.cc image_test.cc voxel_test.cc DEPS mavis_core)

@@ -9,6 +9,8 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "tests/e2e/run_command.h"
+
 namespace mavis::test {
 
 inline nlohmann::json ReadJson(const std::filesystem::path& path) {
@@ -42,6 +44,22 @@ inline void MakeFoxSubset(const std::filesystem::path& out, std::size_t first, s
   }
   transforms["frames"] = frames;
   std::ofstream(out / "transforms.json") << transforms.dump(2);
+}
+
+inline bool HaveFox() { return std::filesystem::is_regular_file(FoxDir() / "transforms.json"); }
+
+// Empties DIR, copies photos 10..23 of fox into DIR/subset and imports them into DIR/log with
+// COLMAP's poses perturbed (2 % of the radius, 1 deg, seed 3). False, with a test failure, when
+// the import fails.
+inline bool ImportFoxSubset(const std::filesystem::path& dir) {
+  std::filesystem::remove_all(dir);
+  // 14 consecutive photos: enough overlap to refine, few enough for a test.
+  MakeFoxSubset(dir / "subset", 10, 14);
+  const std::string d = dir.string();
+  const auto import = RunMavis("--quiet import --from nerfstudio --in " + d + "/subset --out " + d +
+                               "/log --perturb 2%,1 --seed 3");
+  EXPECT_EQ(import.exit_code, 0) << import.err;
+  return import.exit_code == 0;
 }
 
 }  // namespace mavis::test

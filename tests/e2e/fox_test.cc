@@ -20,17 +20,10 @@ using test::ReadJson;
 using test::RunMavis;
 
 TEST(Fox, RealPhotosImportTriageRefineSplatAndCache) {
-  if (!fs::is_regular_file(test::FoxDir() / "transforms.json"))
-    GTEST_SKIP() << test::FoxDir() << " is absent (../shared not beside the checkout)";
+  if (!test::HaveFox()) GTEST_SKIP() << test::FoxDir() << " is absent (../shared not beside the checkout)";
   const fs::path dir = fs::temp_directory_path() / "mavis_fox_test";
-  fs::remove_all(dir);
-  // 14 consecutive photos: enough overlap to refine, few enough for a test.
-  test::MakeFoxSubset(dir / "subset", 10, 14);
-
+  ASSERT_TRUE(test::ImportFoxSubset(dir));
   const std::string d = dir.string();
-  const auto import = RunMavis("--quiet import --from nerfstudio --in " + d + "/subset --out " + d +
-                               "/log --perturb 2%,1 --seed 3");
-  ASSERT_EQ(import.exit_code, 0) << import.err;
   const nlohmann::json capture = ReadJson(dir / "log" / "capture.json");
   EXPECT_EQ(capture["camera"]["model"], "PINHOLE");  // undistorted on import
   const double radius = capture["import"]["perturbed"]["camera_radius"].get<double>();

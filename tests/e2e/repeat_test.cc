@@ -49,15 +49,10 @@ nlohmann::json Untimed(nlohmann::json j) {
 }
 
 TEST(Repeat, TheSameBatchGivesTheSameBytesAtAnyThreadCount) {
-  if (!fs::is_regular_file(test::FoxDir() / "transforms.json"))
-    GTEST_SKIP() << test::FoxDir() << " is absent (../shared not beside the checkout)";
+  if (!test::HaveFox()) GTEST_SKIP() << test::FoxDir() << " is absent (../shared not beside the checkout)";
   const fs::path dir = fs::temp_directory_path() / "mavis_repeat_test";
-  fs::remove_all(dir);
-  test::MakeFoxSubset(dir / "subset", 10, 14);
+  ASSERT_TRUE(test::ImportFoxSubset(dir));
   const std::string d = dir.string();
-  const auto import = RunMavis("--quiet import --from nerfstudio --in " + d + "/subset --out " + d +
-                               "/log --perturb 2%,1 --seed 3");
-  ASSERT_EQ(import.exit_code, 0) << import.err;
   // Past densify_from and pose_from (500), so densification and pose gradients are covered.
   std::ofstream(dir / "batch.yaml") << "name: repeat\n"
                                        "log: {path: ./log}\n"

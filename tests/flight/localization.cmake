@@ -1,2 +1,4 @@
 # Localisation tests (flight/localization: ESKF, scan-to-map residuals, the filter on a simulated flight).
 mavis_test(flight_localization_test SOURCES localization_eskf_test.cc localization_filter_test.cc DEPS mavis_flight)
+# VGICP (flight/localization/vgicp.h): Jacobian, recovery of known transforms, serial == parallel, bad options.
+mavis_test(flight_vgicp_test SOURCES localization_vgicp_test.cc DEPS mavis_flight)

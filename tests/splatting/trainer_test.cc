@@ -292,6 +292,31 @@ TEST(TrainSplat, ResumeRefusesACheckpointWithAWrappingCount) {
   }
 }
 
+// A checkpoint whose view queue does not fit the data (resumed on other data) would have indexed
+// past the views; one with bytes after its last field is not one this code wrote.
+TEST(TrainSplat, ResumeRefusesACheckpointThatDoesNotFit) {
+  const TrainingData data = SyntheticData(Truth(), 10, 32, 24);
+  const auto dir = TempDir("misfit_checkpoint");
+  SplatOptions o = SmallRun(40);
+  o.halt_after = 3;
+  TrainSplat(o, data, dir);
+  const std::string good = FileBytes(dir / "checkpoint.bin");
+  o.halt_after = 0, o.resume = true;
+  try {
+    TrainSplat(o, SyntheticData(Truth(), 3, 32, 24), dir);
+    FAIL() << "expected InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("view queue names view"), std::string::npos) << e.what();
+  }
+  WriteFileAtomic(dir / "checkpoint.bin", good + "x");
+  try {
+    TrainSplat(o, data, dir);
+    FAIL() << "expected InputError";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("bytes after its last field"), std::string::npos) << e.what();
+  }
+}
+
 TEST(TrainSplat, BadInput) {
   SplatOptions o = SmallRun(5);
   EXPECT_THROW(TrainSplat(o, TrainingData{}, TempDir("empty")), InputError);
