@@ -29,8 +29,6 @@ class VoxelMap {
 
   Eigen::Vector3i Index(const Eigen::Vector3d& p) const;
   Eigen::Vector3d Centre(const Eigen::Vector3i& index) const;
-  // The paper's hash_Index (core/voxel.h's VoxelHash), kept here as the map's public name for it.
-  static std::uint64_t HashIndex(const Eigen::Vector3i& l) { return VoxelHash(l); }
 
   VoxelState Get(const Eigen::Vector3i& index) const {
     if (closed_ && ((index.array() < bound_lo_.array()).any() || (index.array() > bound_hi_.array()).any()))

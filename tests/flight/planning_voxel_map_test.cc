@@ -12,11 +12,8 @@
 namespace mavis {
 namespace {
 
-TEST(VoxelMap, HashIndexIsThePapersFormula) {
-  const Eigen::Vector3i l(3, -2, 5);
-  const std::uint64_t expected = static_cast<std::uint64_t>(3) + static_cast<std::uint64_t>(-2) * 73856093ull +
-                                 static_cast<std::uint64_t>(5) * 73856093ull * 83492791ull;
-  EXPECT_EQ(VoxelMap::HashIndex(l), expected);
+// The paper's hash_Index itself is tested with the voxel key (tests/core/voxel_test.cc).
+TEST(VoxelMap, IndexIsTheFloorOfPositionOverSize) {
   VoxelMap map(0.1);
   EXPECT_EQ(map.Index(Eigen::Vector3d(0.05, -0.05, 0.31)), Eigen::Vector3i(0, -1, 3));
 }
