@@ -78,4 +78,17 @@ std::string Base64(std::string_view bytes) {
   return out;
 }
 
+std::string Base64Decode(std::string_view text) {
+  MAVIS_CHECK_INPUT(text.size() % 4 == 0, "base64: {} characters, not a multiple of 4", text.size());
+  std::string out(text.size() / 4 * 3, '\0');
+  const int n = EVP_DecodeBlock(reinterpret_cast<unsigned char*>(out.data()),
+                                reinterpret_cast<const unsigned char*>(text.data()), static_cast<int>(text.size()));
+  MAVIS_CHECK_INPUT(n >= 0, "base64: not base64 text");
+  // EVP_DecodeBlock counts the padding as zero bytes.
+  std::size_t pad = 0;
+  while (pad < 2 && pad < text.size() && text[text.size() - 1 - pad] == '=') ++pad;
+  out.resize(static_cast<std::size_t>(n) - pad);
+  return out;
+}
+
 }  // namespace mavis

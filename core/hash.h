@@ -28,7 +28,9 @@ std::string Sha256Hex(std::string_view bytes);
 // Hash of a file's bytes; of a folder, of its sorted relative paths and file hashes.
 std::string Sha256OfPath(const std::filesystem::path& path);
 
-// Standard base64 (RFC 4648, with padding, no line breaks).
+// Standard base64 (RFC 4648, with padding, no line breaks), and back; Base64Decode throws
+// InputError on text that is not base64.
 std::string Base64(std::string_view bytes);
+std::string Base64Decode(std::string_view text);
 
 }  // namespace mavis

@@ -86,6 +86,11 @@ TEST(Hash, Base64Rfc4648Vectors) {
   EXPECT_EQ(Base64("foo"), "Zm9v");
   EXPECT_EQ(Base64("foobar"), "Zm9vYmFy");
   EXPECT_EQ(Base64(std::string("\xff\x00\xfe", 3)), "/wD+");
+  for (const std::string& bytes : {std::string(), std::string("f"), std::string("fo"), std::string("foobar"),
+                                  std::string("\xff\x00\xfe\x01", 4)})
+    EXPECT_EQ(Base64Decode(Base64(bytes)), bytes);
+  EXPECT_THROW(Base64Decode("abc"), InputError);
+  EXPECT_THROW(Base64Decode("ab!d"), InputError);
 }
 
 }  // namespace
