@@ -148,6 +148,7 @@ void Setup(CLI::App& app) {
     const Gaussians model = ReadGaussiansPly(ra->model);
     const std::filesystem::path out = ra->out;
     RemoveIfCreatedGuard out_guard(out), cache_guard(CacheDir(*ra, out / "cache"));
+    ra->data.lidar_points = 0;  // a trained model needs no initial points
     const TrainingData data = Load(*ra, out / "cache");
     std::vector<const TrainingView*> views;
     for (const TrainingView& v : data.views) views.push_back(&v);
@@ -181,6 +182,7 @@ void Setup(CLI::App& app) {
     const Gaussians model = ReadGaussiansPly(ea->model);
     const std::filesystem::path default_cache = std::filesystem::temp_directory_path() / "mavis_splat_cache";
     RemoveIfCreatedGuard cache_guard(CacheDir(*ea, default_cache));
+    ea->data.lidar_points = 0;  // a trained model needs no initial points
     const TrainingData data = Load(*ea, default_cache);
     std::vector<const TrainingView*> views;
     if (ea->all_views) {

@@ -245,7 +245,7 @@ void SplatDataOptions::Check() const {
   MAVIS_CHECK_INPUT(mask_instance >= -1, "splat data: mask_instance must be a site instance id or -1, got {}",
                     mask_instance);
   MAVIS_CHECK_INPUT(points.empty() || std::filesystem::exists(points), "splat data: points file '{}' does not exist", points.string());
-  MAVIS_CHECK_INPUT(lidar_points >= 1, "splat data: lidar_points must be >= 1, got {}", lidar_points);
+  MAVIS_CHECK_INPUT(lidar_points >= 0, "splat data: lidar_points must not be negative, got {}", lidar_points);
 }
 
 void ReadInitPoints(const std::filesystem::path& path, int instance, TrainingData* data) {
@@ -379,7 +379,7 @@ TrainingData LoadTrainingData(const SplatDataOptions& o) {
     data.views.push_back(MakeView(s, dir, o));
   }
   // A capture log without points given: what the log has, its LiDAR scans, else its sparse.ply.
-  if (capture_log && data.points.empty()) data.points_source = LidarPoints(dir, *capture_log, data.views, o.lidar_points, &data);
+  if (capture_log && data.points.empty() && o.lidar_points > 0) data.points_source = LidarPoints(dir, *capture_log, data.views, o.lidar_points, &data);
   if (capture_log && data.points.empty() && !capture_log->sparse_points.empty()) {
     for (const SparsePoint& p : capture_log->sparse_points) {
       data.points.push_back(p.xyz.cast<float>());

@@ -16,7 +16,9 @@ struct SplatDataOptions {
   std::filesystem::path cache_dir;  // decoded float images, reused across runs (required)
   int downscale = 1;                // train at 1/downscale of the image size
   int instance = -1;                // capture log: only frames (and points) of this instance; -1 all
-  int lidar_points = 100000;        // capture log without points: at most this many initial points from its LiDAR scans
+  // capture log without points: at most this many initial points from its LiDAR scans (0: none,
+  // e.g. to render or evaluate a trained model, which needs no initial points)
+  int lidar_points = 100000;
   // View set of a simulated log: masks from the log's gt/ instance images of this site
   // instance where masks/ has none (the masked PSNR of one instance in a multi-instance flight); -1 off.
   int mask_instance = -1;

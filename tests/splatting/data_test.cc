@@ -194,6 +194,9 @@ TEST(LoadTrainingData, CaptureLogInitialisesFromItsLidarScansElseItsSparsePoints
   const TrainingData few = LoadTrainingData(o);
   EXPECT_LE(few.points.size(), 2u);
   EXPECT_GE(few.points.size(), 1u);
+  o.lidar_points = 0;  // none: what render and eval ask for (a trained model needs no initial points)
+  EXPECT_TRUE(LoadTrainingData(o).points.empty());
+  o.lidar_points = 100000;
 
   write_log(root / "sparse_log", false);
   o.data = root / "sparse_log";
