@@ -122,9 +122,7 @@ TEST_F(SlurmCluster, RunsABatchAndResubmitsOnlyWhatIsMissing) {
 TEST_F(SlurmCluster, AFailedJobIsReportedAndTheRerunFinishesOnlyIt) {
   const fs::path flag = options_.work.string() + "_fail";
   WriteFileAtomic(flag, "");
-  const std::vector<StageSpec> specs = {{"ok", "write", {{"text", "ok"}}, {}, {}},
-                                        {"bad", "fail", {{"fail_if", flag.string()}}, {{"in", "ok"}}, {}},
-                                        {"after", "write", {{"text", "x"}}, {{"in", "bad"}}, {}}};
+  const std::vector<StageSpec> specs = test::FailingChain(flag);
   try {
     Run(specs);
     FAIL() << "the failing job must fail the run";

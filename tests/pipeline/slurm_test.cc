@@ -107,9 +107,7 @@ TEST_F(FakeSlurm, CpusByStageTypeCappedAtTheLargestNode) {
 TEST_F(FakeSlurm, AFailedJobIsNamedWithItsExitCodeAndLogAndItsDependentsDoNotRun) {
   const fs::path flag = root_ / "fail_now";
   WriteFileAtomic(flag, "");
-  const std::vector<StageSpec> specs = {{"ok", "write", {{"text", "ok"}}, {}, {}},
-                                        {"bad", "fail", {{"fail_if", flag.string()}}, {{"in", "ok"}}, {}},
-                                        {"after", "write", {{"text", "x"}}, {{"in", "bad"}}, {}}};
+  const std::vector<StageSpec> specs = test::FailingChain(flag);
   try {
     Run(specs);
     FAIL() << "a failed job must fail the run";

@@ -38,6 +38,13 @@ inline void RegisterJobStages() {
                      ""});
 }
 
+// ok → bad → after: a stage that fails while `flag` exists, between a good one and a dependent.
+inline std::vector<StageSpec> FailingChain(const std::filesystem::path& flag) {
+  return {{"ok", "write", {{"text", "ok"}}, {}, {}},
+          {"bad", "fail", {{"fail_if", flag.string()}}, {{"in", "ok"}}, {}},
+          {"after", "write", {{"text", "x"}}, {{"in", "bad"}}, {}}};
+}
+
 inline const bool g_ran_as_stage_job = [] {
   RegisterJobStages();
   std::ifstream in("/proc/self/cmdline", std::ios::binary);
