@@ -80,8 +80,8 @@ void RunConfig(const nlohmann::json& config, const fs::path& config_dir, const R
   options.mavis_binary = SelfPath();
   options.ignore_code_changes = args.ignore_code_changes;
   RegisterBuiltinStages();
+  const std::vector<std::string> known = StageTypeNames();
   for (const auto& [type, cpus] : args.slurm.cpus_by_type) {
-    const std::vector<std::string> known = StageTypeNames();
     MAVIS_CHECK_INPUT(std::find(known.begin(), known.end(), type) != known.end(),
                       "--slurm-stage-cpus: '{}' is not a stage type ({})", type, fmt::join(known, ", "));
   }

@@ -19,6 +19,7 @@
 #include "core/hash.h"
 #include "core/fs.h"
 #include "core/markup.h"
+#include "core/stats.h"
 #include "splatting/gaussians.h"
 #include "splatting/sh.h"
 
@@ -199,14 +200,9 @@ std::string SplatBytes(const Gaussians& g) {
 std::pair<Eigen::Vector3d, double> Framing(const Gaussians& g) {
   Eigen::Vector3d lo, hi;
   for (int axis = 0; axis < 3; ++axis) {
-    std::vector<float> v(g.size());
+    std::vector<double> v(g.size());
     for (std::size_t i = 0; i < g.size(); ++i) v[i] = g.means[3 * i + axis];
-    const auto at = [&](double q) {
-      auto it = v.begin() + static_cast<std::ptrdiff_t>(q * (v.size() - 1));
-      std::nth_element(v.begin(), it, v.end());
-      return double(*it);
-    };
-    lo[axis] = at(0.05), hi[axis] = at(0.95);
+    lo[axis] = Quantile(v, 0.05), hi[axis] = Quantile(v, 0.95);
   }
   return {(lo + hi) / 2, std::max((hi - lo).norm() / 2, 1e-3)};
 }

@@ -283,8 +283,8 @@ class SlurmExecutor : public Executor {
     const std::string line = FirstLine(r.out);
     const std::size_t bar = line.find('|');
     if (r.ok && bar != std::string::npos) {
-      j.state = line.substr(0, line.find(' '));  // "CANCELLED by 0"
-      j.state = j.state.substr(0, j.state.find('|'));
+      j.state = line.substr(0, bar);
+      j.state = j.state.substr(0, j.state.find(' '));  // "CANCELLED by 0"
       j.exit_code = line.substr(bar + 1);
     } else {
       // Neither the controller nor accounting knows it: its outputs decide (RunStages checks).

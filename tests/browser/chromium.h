@@ -1,7 +1,7 @@
 // Headless Chromium driven over the DevTools protocol on a pipe (--remote-debugging-pipe:
 // NUL-terminated JSON on fds 3/4), and the checks every page the project writes must pass: no
 // console error or uncaught exception, every image decodes, every link relative and resolving;
-// for a viewer page, a canvas that does not stay background. Screenshots go to `out_`.
+// for a viewer page, a canvas that does not stay background. Screenshots go to `out_dir`.
 #pragma once
 
 #include <fcntl.h>
@@ -186,7 +186,7 @@ class Browser {
 
 // A column of ~4000 Gaussians (radius 0.3 m, 2 m tall, z up) striped in colour, at (1, 2, 0).
 // Every check of one page: errors, images, links; returns the viewer pages it links to.
-inline std::vector<fs::path> CheckPage(Browser& browser, const fs::path& page, const fs::path& out_,
+inline std::vector<fs::path> CheckPage(Browser& browser, const fs::path& page, const fs::path& out_dir,
                                      const std::string& screenshot) {
   browser.Navigate(page);
   EXPECT_TRUE(browser.WaitFor("document.readyState === 'complete'", 30)) << page;
@@ -210,20 +210,20 @@ inline std::vector<fs::path> CheckPage(Browser& browser, const fs::path& page, c
       viewers.push_back(target.lexically_normal());
     }
   }
-  browser.Screenshot(out_ / screenshot);
+  browser.Screenshot(out_dir / screenshot);
   for (const std::string& e : browser.TakeErrors()) ADD_FAILURE() << page << ": " << e;
   return viewers;
 }
 
 // The viewer draws the model: ready, no errors, and enough pixels that are not background.
-inline void CheckViewer(Browser& browser, const fs::path& page, const fs::path& out_, const std::string& screenshot) {
-  CheckPage(browser, page, out_, screenshot);
+inline void CheckViewer(Browser& browser, const fs::path& page, const fs::path& out_dir, const std::string& screenshot) {
+  CheckPage(browser, page, out_dir, screenshot);
   const bool ready = browser.WaitFor("window.mavisViewer && window.mavisViewer.state !== 'loading'", 120);
   ASSERT_TRUE(ready) << page << ": the viewer did not finish loading";
   EXPECT_EQ(browser.Evaluate("window.mavisViewer.state"), "ready") << browser.Evaluate("window.mavisViewer.message");
-  browser.Screenshot(out_ / screenshot);
+  browser.Screenshot(out_dir / screenshot);
   for (const std::string& e : browser.TakeErrors()) ADD_FAILURE() << page << ": " << e;
-  const cv::Mat image = ReadImageChecked(out_ / screenshot, cv::IMREAD_COLOR);
+  const cv::Mat image = ReadImageChecked(out_dir / screenshot, cv::IMREAD_COLOR);
   ASSERT_EQ(image.cols, kWidth);
   int drawn = 0;
   for (int y = 40; y < image.rows; ++y) {  // below the tool bar
@@ -233,7 +233,7 @@ inline void CheckViewer(Browser& browser, const fs::path& page, const fs::path& 
     }
   }
   EXPECT_GT(drawn, image.cols * image.rows / 100) << page << ": the canvas stays empty (" << drawn
-                                                  << " pixels drawn; " << (out_ / screenshot) << ")";
+                                                  << " pixels drawn; " << (out_dir / screenshot) << ")";
 }
 
 }  // namespace mavis::test
