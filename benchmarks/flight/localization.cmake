@@ -11,3 +11,8 @@ target_link_libraries(vgicp_benchmark PRIVATE mavis_flight mavis_capture mavis_d
 target_include_directories(vgicp_benchmark SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 # As perception_benchmark: PCL's templates compiled here (the prebuilt PCL is not built with our -march).
 target_compile_definitions(vgicp_benchmark PRIVATE MAVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}" ${PCL_DEFINITIONS} PCL_NO_PRECOMPILE)
+# Global relocalisation (flight/localization/relocalize.h) from 100 seeded kidnapped starts in `paper`.
+# Writes benchmarks/results/relocalize.json; run: build/benchmarks/flight/relocalize_benchmark.
+add_executable(relocalize_benchmark ${CMAKE_CURRENT_LIST_DIR}/relocalize_benchmark.cc)
+target_link_libraries(relocalize_benchmark PRIVATE mavis_flight mavis_capture mavis_datasets nlohmann_json::nlohmann_json)
+target_compile_definitions(relocalize_benchmark PRIVATE MAVIS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

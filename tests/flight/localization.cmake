@@ -2,3 +2,5 @@
 mavis_test(flight_localization_test SOURCES localization_eskf_test.cc localization_filter_test.cc DEPS mavis_flight)
 # VGICP (flight/localization/vgicp.h): Jacobian, recovery of known transforms, serial == parallel, bad options.
 mavis_test(flight_vgicp_test SOURCES localization_vgicp_test.cc DEPS mavis_flight)
+# Global relocalisation (flight/localization/relocalize.h): kidnapped poses in `small`, rejected scans, bad options.
+mavis_test(flight_relocalize_test SOURCES localization_relocalize_test.cc DEPS mavis_flight)
