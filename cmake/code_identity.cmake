@@ -13,7 +13,7 @@ set(FOLDER_UNITS core datasets capture quality recon splatting
 # include every module, so their include closure would be everything).
 set(UNIT_pipeline/stages_FILES pipeline/stages.cc pipeline/options.cc pipeline/options.h)
 # The report writes the viewer pages with the bundled viewer script (web/).
-set(UNIT_pipeline/report_FILES pipeline/report.cc pipeline/report.h web/dist/viewer.js)
+set(UNIT_pipeline/report_FILES pipeline/report.cc pipeline/report.h pipeline/figures.cc pipeline/figures.h web/dist/viewer.js)
 set(FILE_UNITS pipeline/stages pipeline/report)
 set(NO_SCAN pipeline/stages)
 

@@ -18,6 +18,7 @@ foreach(dir ${MAVIS_CODE_UNIT_DIRS})
 endforeach()
 list(APPEND MAVIS_CODE_UNIT_FILES ${CMAKE_CURRENT_SOURCE_DIR}/stages.cc ${CMAKE_CURRENT_SOURCE_DIR}/options.cc
      ${CMAKE_CURRENT_SOURCE_DIR}/options.h ${CMAKE_CURRENT_SOURCE_DIR}/report.cc ${CMAKE_CURRENT_SOURCE_DIR}/report.h
+     ${CMAKE_CURRENT_SOURCE_DIR}/figures.cc ${CMAKE_CURRENT_SOURCE_DIR}/figures.h
      ${PROJECT_SOURCE_DIR}/web/dist/viewer.js)
 set(MAVIS_CODE_UNITS_CC ${CMAKE_CURRENT_BINARY_DIR}/code_units.cc)
 add_custom_command(

@@ -19,7 +19,9 @@
 #include "core/hash.h"
 #include "core/fs.h"
 #include "core/markup.h"
+#include "core/image.h"
 #include "core/stats.h"
+#include "pipeline/figures.h"
 #include "splatting/gaussians.h"
 #include "splatting/sh.h"
 
@@ -242,6 +244,28 @@ nlohmann::json ViewerViews(const fs::path& file) {
   return views;
 }
 
+// Each held-out view of a splat stage as its render | truth | error map (renders/, as JPEG:
+// a tenth of the PNG's size) with the view's PSNR and SSIM from metrics.json.
+std::string HeldOutViews(const fs::path& dir, const nlohmann::json& metrics, const fs::path& report_dir,
+                         const std::string& prefix) {
+  std::string out;
+  for (const nlohmann::json& v : metrics.value("views", nlohmann::json::array())) {
+    const std::string view = v.value("view", "");
+    const fs::path png = dir / "renders" / (view + ".png");
+    if (view.empty() || !fs::exists(png)) continue;
+    const std::string name = prefix + "view_" + fs::path(view).filename().string() + ".jpg";
+    WriteImage(report_dir / name, ReadImage(png));
+    std::string caption = fmt::format("{}: PSNR {} dB, SSIM {}", view, FormatValue(v.value("psnr", nlohmann::json())),
+                                      FormatValue(v.value("ssim", nlohmann::json())));
+    if (v.contains("psnr_masked"))
+      caption += fmt::format("; in the instance's mask {} dB, {}", FormatValue(v["psnr_masked"]),
+                             FormatValue(v.value("ssim_masked", nlohmann::json())));
+    out += fmt::format("<figure><img src=\"{0}\" alt=\"{1}\"><figcaption>{1}</figcaption></figure>\n",
+                       EscapeMarkup(name), EscapeMarkup(caption));
+  }
+  return out.empty() ? "" : "<p>Held-out views, render | truth | error (|render − truth| × 4):</p>\n<div class=views>" + out + "</div>\n";
+}
+
 }  // namespace
 
 nlohmann::json RunReportStage(const StageContext& ctx) {
@@ -264,6 +288,15 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
   };
   std::sort(results.begin(), results.end(), [&](const Result& a, const Result& b) { return rank(a) < rank(b); });
 
+  // A stage's input by its role ("plan" of a fly stage), or null when the batch has none.
+  const auto input_of = [&](const Result& r, const char* role) -> const Result* {
+    const nlohmann::json& inputs = r.manifest.value("inputs", nlohmann::json::object());
+    if (!inputs.contains(role)) return nullptr;
+    const std::string id = inputs[role].value("stage", "");
+    for (const Result& other : results)
+      if (other.id == id) return &other;
+    return nullptr;
+  };
   std::string summary, rows, figures, flights, models;
   double seconds = 0;
   int modelled = 0;
@@ -276,6 +309,13 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
                         EscapeMarkup(r.manifest.value("key", "").substr(0, 12)), s, MetricsCell(metrics));
     std::string prefix = r.id + "_";
     std::replace(prefix.begin(), prefix.end(), '/', '_');
+    if (r.type == "site") {
+      const nlohmann::json site =
+          r.manifest.value("parameters", nlohmann::json::object()).value("site", nlohmann::json::object());
+      summary += fmt::format("<li>site: {} (seed {}), {} columns and {} walls generated</li>\n",
+                             FormatValue(site.value("preset", nlohmann::json())), FormatValue(site.value("seed", nlohmann::json())),
+                             metric("columns"), metric("walls"));
+    }
     if (r.type == "segment" && metrics.contains("instances") && metrics["instances"].is_object()) {
       std::string found;
       for (const auto& [cls, n] : metrics["instances"].items()) {
@@ -284,15 +324,38 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
       summary += fmt::format("<li>segmented: {}</li>\n", found);
     }
     if (r.type == "fly") {
-      flights += FlightTable(r.id, metrics);
-      summary += fmt::format("<li>flight: {} collisions, {} s flown</li>\n", metric("collisions"), metric("duration"));
+      // Figures first: the site from above (with the plan and its segmentation when the batch
+      // has them), then tracking over time; the per-instance table beside them.
+      const Result* plan = input_of(r, "plan");
+      const Result* segment = plan ? input_of(*plan, "segment") : nullptr;
+      const std::string site_svg = prefix + "site.svg", tracking_svg = prefix + "tracking.svg";
+      WriteFileAtomic(ctx.out_dir / site_svg,
+                      SiteFromAboveSvg(segment ? segment->dir / "segments.ply" : fs::path(),
+                                       plan ? nlohmann::json::parse(ReadTextFile(plan->dir / "plan.json")) : nlohmann::json(),
+                                       plan ? plan->dir : fs::path(), metrics, r.dir / "log" / "body_gt.tum"));
+      std::string imgs = fmt::format("<img class=wide src=\"{0}\" alt=\"the site from above\">", EscapeMarkup(site_svg));
+      if (fs::exists(r.dir / "log" / "reference_body.tum")) {
+        WriteFileAtomic(ctx.out_dir / tracking_svg, TrackingSvg(r.dir / "log", metrics));
+        imgs += fmt::format("<img class=wide src=\"{0}\" alt=\"tracking error and speed\">", EscapeMarkup(tracking_svg));
+      }
+      flights += fmt::format("<div class=figs>{}</div>\n", imgs) + FlightTable(r.id, metrics);
+      const nlohmann::json coverage = metrics.value("coverage", nlohmann::json::object());
+      summary += fmt::format("<li>flight: {} collisions, {} s flown, lowest instance coverage {}</li>\n", metric("collisions"),
+                             metric("duration"),
+                             coverage.contains("min") ? fmt::format("{:.1f} %", 100 * coverage["min"].get<double>()) : "—");
+    }
+    if (r.type == "refine" && metrics.contains("corrections") && metrics["corrections"].contains("median_m")) {
+      const nlohmann::json& c = metrics["corrections"];
+      summary += fmt::format("<li>{}: {} of {} frames refined, pose corrections median {:.1f} mm / {:.3f}°</li>\n",
+                             EscapeMarkup(r.id), metric("refined"),
+                             metrics.contains("kept_by_triage") ? metric("kept_by_triage") : metric("frames"), 1000 * c.value("median_m", 0.0),
+                             c.value("median_deg", 0.0));
     }
     if (r.type == "triage") {
       summary += fmt::format("<li>{}: {} of {} frames kept</li>\n", EscapeMarkup(r.id), metric("kept"), metric("frames"));
     }
     std::vector<std::string> images;
     if (r.type == "triage") images = CopyFigures(r.dir, ".svg", 1, ctx.out_dir, prefix);
-    if (r.type == "splat") images = CopyFigures(r.dir / "renders", ".png", 3, ctx.out_dir, prefix);
     std::string imgs;
     for (const auto& img : images) imgs += fmt::format("<img src=\"{0}\" alt=\"{0}\">", EscapeMarkup(img));
     if (r.type != "splat") {
@@ -309,7 +372,8 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
       continue;
     }
     // A viewer page per model, in viewer/<instance>/ beside the shared script in viewer/assets/.
-    const nlohmann::json instance = r.manifest["parameters"].value("instance", nlohmann::json::object());
+    const nlohmann::json instance =
+        r.manifest.value("parameters", nlohmann::json::object()).value("instance", nlohmann::json::object());
     const std::string name =
         instance.contains("id") ? std::to_string(instance["id"].get<int>()) : prefix.substr(0, prefix.size() - 1);
     ViewerOptions viewer;
@@ -327,13 +391,22 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
         "<h3 id=\"model-{0}\">{1}</h3>\n<iframe class=viewer src=\"{2}\" loading=\"lazy\" title=\"viewer of {1}\"></iframe>\n"
         "<p><a href=\"{2}\">open the viewer alone</a> (drag to orbit, right-drag to pan, wheel to zoom)</p>\n",
         anchor, title, page);
-    if (!imgs.empty()) models += "<p>Held-out views, render | truth:</p>\n<div class=figs>" + imgs + "</div>\n";
+    if (fs::exists(r.dir / "curve.csv")) {
+      const std::string svg = TrainingCurveSvg(r.dir / "curve.csv");
+      if (!svg.empty()) {
+        WriteFileAtomic(ctx.out_dir / (prefix + "curve.svg"), svg);
+        models += fmt::format("<div class=figs><img class=wide src=\"{}\" alt=\"training curve of {}\"></div>\n",
+                              EscapeMarkup(prefix + "curve.svg"), title);
+      }
+    }
+    models += HeldOutViews(r.dir, metrics, ctx.out_dir, prefix);
   }
   const std::string html = fmt::format(R"(<!doctype html>
 <html><head><meta charset="utf-8"><title>mavis report</title>
 <style>body{{font-family:sans-serif;margin:2em;max-width:90em}}table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:4px 8px;vertical-align:top;text-align:left}}.m{{white-space:nowrap;margin-right:1em}}
-.figs img{{max-width:48%;margin:4px;border:1px solid #ddd}}
+.figs img{{max-width:48%;margin:4px;border:1px solid #ddd}}.figs img.wide{{max-width:100%}}
+.views{{display:flex;flex-wrap:wrap;gap:8px}}.views figure{{margin:0;font-size:12px}}.views img{{width:480px;max-width:100%}}
 .strip{{display:flex;flex-wrap:wrap;gap:6px}}.strip figure{{margin:0;width:160px;font-size:11px}}.strip img{{width:160px}}
 iframe.viewer{{width:100%;height:36em;border:1px solid #ccc}}</style></head>
 <body><h1>mavis batch report</h1>

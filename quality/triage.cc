@@ -257,49 +257,28 @@ nlohmann::json TriageMetrics(const std::vector<FrameQuality>& results, const std
 namespace {
 
 std::string Svg(const std::vector<FrameQuality>& r, const TriageOptions& options) {
-  const double width = 960, panel = 170, left = 60, right = 20, top = 30, gap = 50;
-  const double plot_w = width - left - right;
-  const std::size_t n = r.size();
-  auto x_of = [&](std::size_t i) { return left + (n > 1 ? plot_w * i / (n - 1) : plot_w / 2); };
-  std::string s = fmt::format(
-      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{0}\" height=\"{1}\" font-family=\"sans-serif\" font-size=\"12\">\n"
-      "<rect width=\"{0}\" height=\"{1}\" fill=\"white\"/>\n",
-      width, top + 2 * panel + gap + 40);
-  struct Panel {
-    const char* title;
-    double lo, hi, threshold;
-    double (*value)(const FrameQuality&);
-  };
-  const Panel panels[2] = {
-      {"normalised NIQE (policy niqe drops above s_dis)", 0, 1, options.s_dis, [](const FrameQuality& q) { return q.niqe_norm; }},
-      {"relative sharpness (drops below threshold)", 0, 1.5, options.relative_threshold,
-       [](const FrameQuality& q) { return std::min(1.5, q.relative_sharpness); }}};
-  for (int p = 0; p < 2; ++p) {
-    const Panel& pa = panels[p];
-    const double y0 = top + p * (panel + gap);
-    auto y_of = [&](double v) { return y0 + panel * (1 - (v - pa.lo) / (pa.hi - pa.lo)); };
-    s += fmt::format("<text x=\"{}\" y=\"{}\">{}</text>\n", left, y0 - 8, pa.title);
-    s += fmt::format("<rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"#888\"/>\n", left, y0, plot_w, panel);
-    s += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:g}</text><text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:g}</text>\n",
-                     left - 4, y0 + 4, pa.hi, left - 4, y0 + panel + 4, pa.lo);
-    s += fmt::format("<line x1=\"{}\" x2=\"{}\" y1=\"{:.1f}\" y2=\"{:.1f}\" stroke=\"#d62728\" stroke-dasharray=\"5,4\"/>\n", left,
-                     left + plot_w, y_of(pa.threshold), y_of(pa.threshold));
-    std::string pts;
-    for (std::size_t i = 0; i < n; ++i) pts += fmt::format("{:.1f},{:.1f} ", x_of(i), y_of(pa.value(r[i])));
-    s += fmt::format("<polyline points=\"{}\" fill=\"none\" stroke=\"#1f77b4\"/>\n", pts);
-    for (std::size_t i = 0; i < n; ++i) {
-      if (!r[i].keep) {
-        s += fmt::format("<circle cx=\"{:.1f}\" cy=\"{:.1f}\" r=\"3.5\" fill=\"#d62728\"><title>frame {}: {}</title></circle>\n",
-                         x_of(i), y_of(pa.value(r[i])), r[i].frame, EscapeMarkup(r[i].reason));
-      }
+  ChartPanel niqe, sharp;
+  niqe.title = "normalised NIQE (policy niqe drops above s_dis)";
+  niqe.threshold = options.s_dis, niqe.y_min = 0, niqe.y_max = 1;
+  sharp.title = "relative sharpness (drops below threshold)";
+  sharp.threshold = options.relative_threshold, sharp.y_min = 0, sharp.y_max = 1.5;
+  ChartSeries niqe_line, sharp_line;
+  for (std::size_t i = 0; i < r.size(); ++i) {
+    const double sharpness = std::min(1.5, r[i].relative_sharpness);
+    niqe_line.x.push_back(double(i)), niqe_line.y.push_back(r[i].niqe_norm);
+    sharp_line.x.push_back(double(i)), sharp_line.y.push_back(sharpness);
+    if (!r[i].keep) {
+      const std::string title = fmt::format("frame {}: {}", r[i].frame, r[i].reason);
+      niqe.markers.push_back({double(i), r[i].niqe_norm, title});
+      sharp.markers.push_back({double(i), sharpness, title});
     }
   }
-  const double yb = top + 2 * panel + gap;
-  s += fmt::format(
-      "<text x=\"{}\" y=\"{}\">frame in timestamp order (relative sharpness against the {} frames on each side), {} "
-      "frames; red: dropped ({} policy)</text>\n</svg>\n",
-      left, yb + 5, options.window, n, options.policy);
-  return s;
+  niqe.series.push_back(std::move(niqe_line));
+  sharp.series.push_back(std::move(sharp_line));
+  return LineChartSvg({niqe, sharp},
+                      fmt::format("frame in timestamp order (relative sharpness against the {} frames on each side), {} "
+                                  "frames; red: dropped ({} policy)",
+                                  options.window, r.size(), options.policy));
 }
 
 }  // namespace

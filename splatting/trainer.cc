@@ -17,6 +17,7 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
 #include "core/error.h"
@@ -55,6 +56,8 @@ void SplatOptions::Check() const {
   MAVIS_CHECK_INPUT(test_every >= 0, "splat options: test_every must be >= 0, got {}", test_every);
   MAVIS_CHECK_INPUT(checkpoint_every >= 0, "splat options: checkpoint_every must be >= 0, got {}", checkpoint_every);
   MAVIS_CHECK_INPUT(halt_after >= 0, "splat options: halt_after must be >= 0, got {}", halt_after);
+  MAVIS_CHECK_INPUT(curve_every >= 0, "splat options: curve_every must be >= 0, got {}", curve_every);
+  MAVIS_CHECK_INPUT(curve_test_every >= 0, "splat options: curve_test_every must be >= 0, got {}", curve_test_every);
   for (double c : background) MAVIS_CHECK_INPUT(c >= 0 && c <= 1, "splat options: background values must be in [0, 1], got {}", c);
   MAVIS_CHECK_INPUT(resolution_levels >= 0 && resolution_levels <= 4, "splat options: resolution_levels must be 0..4, got {}", resolution_levels);
   // At 1 the run would never train at the full size it is scored at.
@@ -350,6 +353,43 @@ double PeakMemoryMb() {
   return usage.ru_maxrss / 1024.0;
 }
 
+// curve.csv: per window of curve_every iterations the mean training loss and PSNR, and the
+// held-out PSNR where it was measured (empty elsewhere). No times, so a rerun gives the same bytes.
+class TrainingCurve {
+ public:
+  static constexpr const char* kHeader = "iteration,loss,psnr,gaussians,test_psnr,test_psnr_masked";
+
+  // Keeps the rows of an earlier run up to `iteration` (a resume); a missing file is no curve.
+  void Resume(const std::filesystem::path& path, int iteration) {
+    if (!std::filesystem::exists(path)) return;
+    std::istringstream in(ReadTextFile(path));
+    std::string line;
+    std::getline(in, line);
+    if (line != kHeader) return;  // another layout: start the curve over
+    while (std::getline(in, line)) {
+      const int it = std::atoi(line.c_str());
+      if (it >= 1 && it <= iteration) text_ += line + "\n";
+    }
+  }
+  void Add(double loss, double psnr) { loss_sum_ += loss, psnr_sum_ += psnr, ++n_; }
+  // Closes the window at `it`; `test` holds EvaluateSplat's figures or is null.
+  void Row(int it, std::size_t gaussians, const nlohmann::json& test) {
+    const auto figure = [&](const char* key) {
+      return test.is_object() && test.contains(key) && test[key].is_number() ? fmt::format("{:.6f}", test[key].get<double>())
+                                                                              : std::string();
+    };
+    text_ += fmt::format("{},{:.6f},{:.6f},{},{},{}\n", it, n_ > 0 ? loss_sum_ / n_ : NAN, n_ > 0 ? psnr_sum_ / n_ : NAN,
+                         gaussians, figure("psnr"), figure("psnr_masked"));
+    loss_sum_ = psnr_sum_ = 0, n_ = 0;
+  }
+  void Write(const std::filesystem::path& path) const { WriteFileAtomic(path, std::string(kHeader) + "\n" + text_); }
+
+ private:
+  std::string text_;
+  double loss_sum_ = 0, psnr_sum_ = 0;
+  int n_ = 0;
+};
+
 }  // namespace
 
 cv::Mat RenderToBgr8(const std::vector<float>& planar, int width, int height) {
@@ -360,6 +400,21 @@ cv::Mat RenderToBgr8(const std::vector<float>& planar, int width, int height) {
       const std::size_t i = std::size_t(y) * width + x;
       for (int c = 0; c < 3; ++c) out.at<cv::Vec3b>(y, x)[2 - c] = uchar(std::lround(std::clamp(planar[c * hw + i], 0.0f, 1.0f) * 255.0f));
     }
+  return out;
+}
+
+// |render - truth| averaged over the channels, times 4 (an error of a quarter of the range
+// saturates), in OpenCV's inferno colour map: black where the two agree.
+cv::Mat ErrorMapToBgr8(const std::vector<float>& render, const std::vector<float>& truth, int width, int height) {
+  cv::Mat error(height, width, CV_8UC1);
+  const std::size_t hw = std::size_t(width) * height;
+  for (std::size_t i = 0; i < hw; ++i) {
+    const float e = (std::abs(render[i] - truth[i]) + std::abs(render[hw + i] - truth[hw + i]) +
+                     std::abs(render[2 * hw + i] - truth[2 * hw + i])) * (4.0f / 3.0f);
+    error.data[i] = uchar(std::lround(std::min(e, 1.0f) * 255.0f));
+  }
+  cv::Mat out;
+  cv::applyColorMap(error, out, cv::COLORMAP_INFERNO);
   return out;
 }
 
@@ -463,7 +518,9 @@ nlohmann::json EvaluateSplat(const Gaussians& model, const std::vector<const Tra
     per_view.push_back(entry);
     if (!render_dir.empty()) {
       cv::Mat side;
-      cv::hconcat(RenderToBgr8(image, w, h), RenderToBgr8(target, w, h), side);
+      cv::hconcat(std::vector<cv::Mat>{RenderToBgr8(image, w, h), RenderToBgr8(target, w, h),
+                                       ErrorMapToBgr8(image, target, w, h)},
+                  side);
       WriteImage(render_dir / (v->name + ".png"), side);
     }
   }
@@ -586,6 +643,11 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
   const int last = options.halt_after > 0 ? std::min(options.iterations, state.iteration + options.halt_after) : options.iterations;
   Progress progress("splat train", options.iterations - state.iteration);
   double loss_ema = 0, psnr_ema = 0;
+  std::vector<const TrainingView*> test_views;
+  for (int i : test) test_views.push_back(&data.views[i]);
+  const std::filesystem::path curve_path = out_dir / "curve.csv";
+  TrainingCurve curve;
+  if (options.resume) curve.Resume(curve_path, state.iteration);
   for (int it = state.iteration + 1; it <= last; ++it) {
     if (state.queue.empty()) {
       state.queue = train;
@@ -663,6 +725,13 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
     const double a = it == 1 ? 1.0 : 0.05;
     loss_ema += a * (loss - loss_ema), psnr_ema += a * ((std::isfinite(psnr) ? psnr : 60.0) - psnr_ema);
     if (!std::isfinite(loss)) throw std::runtime_error(fmt::format("splat: loss became {} at iteration {}", loss, it));
+    curve.Add(loss, std::isfinite(psnr) ? psnr : 60.0);
+    // The final row waits for the final evaluation below.
+    if (options.curve_every > 0 && it % options.curve_every == 0 && it < options.iterations) {
+      const bool evaluate = options.curve_test_every > 0 && it % options.curve_test_every == 0 && !test_views.empty();
+      curve.Row(it, state.model.size(),
+                evaluate ? EvaluateSplat(state.model, test_views, degree, options.background, {}) : nlohmann::json());
+    }
     progress.SetStatus(fmt::format("loss {:.4f} psnr {:.2f} gaussians {}", loss_ema, psnr_ema, state.model.size()));
     progress.Add();
     if ((options.checkpoint_every > 0 && it % options.checkpoint_every == 0) || it == last) {
@@ -675,6 +744,7 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
         for (std::size_t i = 0; i < poses.size(); ++i) poses[i].Save(&state.poses[i * PoseAdam::kValues]);
       }
       WriteCheckpoint(checkpoint_path, state);
+      if (options.curve_every > 0 && it < options.iterations) curve.Write(curve_path);
     }
   }
   progress.Finish();
@@ -682,8 +752,6 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   WriteGaussiansPly(out_dir / "model.ply", state.model);
 
-  std::vector<const TrainingView*> test_views;
-  for (int i : test) test_views.push_back(&data.views[i]);
   nlohmann::json metrics;
   {
     std::filesystem::path render_dir;
@@ -722,6 +790,10 @@ nlohmann::json TrainSplat(const SplatOptions& options, const TrainingData& data,
       turn += RotationAngleDeg(poses[i].correction.rotation, Eigen::Quaterniond::Identity()) / train.size();
     }
     metrics["pose_correction"] = {{"mean_translation_m", shift}, {"mean_rotation_deg", turn}};
+  }
+  if (options.curve_every > 0 && state.iteration >= options.iterations) {
+    curve.Row(state.iteration, state.model.size(), metrics);
+    curve.Write(curve_path);
   }
   if (test_views.empty()) spdlog::warn("splat: no held-out views; psnr and ssim are null");
   metrics["gaussians"] = state.model.size();

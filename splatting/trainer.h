@@ -47,7 +47,12 @@ struct SplatOptions {
   int checkpoint_every = 1000;       // iterations between checkpoints (0: only at the end)
   int halt_after = 0;                // stop after this many iterations with a checkpoint, as if interrupted (0: never)
   bool resume = false;               // continue from out_dir/checkpoint.bin
-  bool write_renders = true;         // renders of the test views beside ground truth
+  bool write_renders = true;         // renders of the test views: render | truth | error map
+  // curve.csv: the training loss and PSNR averaged over each curve_every iterations (0: none),
+  // and the held-out PSNR every curve_test_every iterations (0: only at the end; one render per
+  // held-out view each time).
+  int curve_every = 10;
+  int curve_test_every = 500;
   double near = 0.1;                 // near plane in metres
   // Progressive resolution: train at 1/2^resolution_levels of the image size first, halving the
   // factor at equal steps until `resolution_until` of the run, then at full size (0 levels: off).
@@ -76,7 +81,7 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(SplatOptions, iterations, sh_deg
                                                 lr_rotation, lambda_dssim, densify_from, densify_until, densify_every,
                                                 densify_grad_threshold, percent_dense, min_opacity, opacity_reset_every,
                                                 max_gaussians, background, random_init, seed, test_every, test_views,
-                                                checkpoint_every, halt_after, resume, write_renders, near,
+                                                checkpoint_every, halt_after, resume, write_renders, curve_every, curve_test_every, near,
                                                 resolution_levels, resolution_until, sh_rest_every, batch_views, optimize_poses,
                                                 pose_from, lr_pose_translation, lr_pose_rotation, align_steps,
                                                 align_downscale, align_lr_translation, align_lr_rotation)
@@ -124,6 +129,8 @@ std::vector<Rigid3d> AlignTestPoses(const Gaussians& model, const std::vector<co
 
 // Planar RGB in [0, 1] (width x height) as an 8-bit BGR image, each value clamped and rounded once.
 cv::Mat RenderToBgr8(const std::vector<float>& planar, int width, int height);
+// Where a render and its truth (both planar RGB) differ, as a colour map: the third panel of renders/.
+cv::Mat ErrorMapToBgr8(const std::vector<float>& render, const std::vector<float>& truth, int width, int height);
 
 // The camera and image of a view at 1/factor of its size (factor-by-factor box average,
 // intrinsics scaled about pixel centres).

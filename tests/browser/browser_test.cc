@@ -35,6 +35,7 @@
 #include "splatting/gaussians.h"
 #include "tests/browser/chromium.h"
 #include "tests/e2e/run_command.h"
+#include "tests/pipeline/report_inputs.h"
 #include "tests/xml_check.h"
 
 namespace mavis {
@@ -45,6 +46,7 @@ using test::Browser;
 using test::CheckPage;
 using test::CheckViewer;
 using test::FindChromium;
+using test::WriteManifest;
 
 Gaussians Column() {
   Gaussians g;
@@ -81,15 +83,6 @@ json ViewSet() {
   }
   return {{"camera", {{"model", "PINHOLE"}, {"width", 320}, {"height", 240}, {"params", {280, 280, 160, 120}}}},
           {"instance", 7}, {"train", train}, {"test", json::array()}};
-}
-
-void WriteManifest(const fs::path& dir, const std::string& stage, const std::string& type, const json& extra) {
-  json m = {{"format", "mavis-manifest"}, {"format_version", 2}, {"stage", stage}, {"type", type},
-            {"key", std::string(64, 'a')}, {"timings", {{"seconds", 1.5}}},
-            {"metrics", {{"psnr", 25.0}, {"ssim", 0.8}, {"gaussians", 4000}, {"test_views", 1}}}};
-  m.update(extra);
-  fs::create_directories(dir);
-  WriteFileAtomic(dir / "manifest.json", m.dump(2));
 }
 
 class BrowserTest : public testing::Test {
@@ -141,24 +134,37 @@ TEST_F(BrowserTest, ReportEmbedsAViewerPerModel) {
   WriteFileAtomic(refine / "views" / "7.json", ViewSet().dump(2));
   WriteManifest(splat, "splat/7", "splat",
                 {{"inputs", {{"refine", {{"stage", "refine"}, {"key", std::string(64, 'b')}}}}},
-                 {"parameters", {{"instance", {{"id", 7}, {"class", "column"}}}}}});
+                 {"parameters", {{"instance", {{"id", 7}, {"class", "column"}}}}},
+                 {"metrics", {{"psnr", 25.5}, {"ssim", 0.8}, {"gaussians", 4000}, {"test_views", 1},
+                              {"views", {{{"view", "000001"}, {"psnr", 25.5}, {"ssim", 0.8}}}}}}});
   WriteGaussiansPly(splat / "model.ply", Column());
-  cv::Mat render(60, 80, CV_8UC3, cv::Scalar(40, 120, 200));
+  cv::Mat render(60, 240, CV_8UC3, cv::Scalar(40, 120, 200));
   WriteImage(splat / "renders" / "000001.png", render);
+  WriteFileAtomic(splat / "curve.csv", "iteration,loss,psnr,gaussians,test_psnr,test_psnr_masked\n"
+                                       "10,0.4,10.5,1000,,\n20,0.3,12.5,1000,11.0,\n30,0.2,15.0,1200,13.0,\n");
+  const test::FlightStandIn flight = test::WriteFlightStandIn(work);
 
   setenv("MAVIS_WEB_DIR", MAVIS_SOURCE_DIR "/web", /*overwrite=*/0);
   StageContext ctx;
   ctx.stage_id = "report";
   ctx.out_dir = work / "report";
-  ctx.inputs = {{"triage", triage}, {"refine", refine}, {"splat/7", splat}};
+  ctx.inputs = {{"triage", triage},      {"refine", refine},   {"splat/7", splat},
+                {"segment", flight.segment}, {"plan", flight.plan}, {"fly", flight.fly}};
   fs::create_directories(ctx.out_dir);
   RunReportStage(ctx);
 
   Browser browser(*chromium_, out_);
   const std::vector<fs::path> viewers = CheckPage(browser, ctx.out_dir / "index.html", out_, "report.png");
   const std::string html = ReadTextFile(ctx.out_dir / "index.html");
-  ASSERT_TRUE(fs::exists(ctx.out_dir / "refine_corrections.svg"));
-  EXPECT_EQ(test::XmlError(ReadTextFile(ctx.out_dir / "refine_corrections.svg")), "");
+  for (const char* figure : {"refine_corrections.svg", "fly_site.svg", "fly_tracking.svg", "splat_7_curve.svg"}) {
+    ASSERT_TRUE(fs::exists(ctx.out_dir / figure)) << figure;
+    EXPECT_EQ(test::XmlError(ReadTextFile(ctx.out_dir / figure)), "") << figure;
+    EXPECT_NE(html.find(figure), std::string::npos) << figure;
+  }
+  EXPECT_NE(html.find("splat_7_view_000001.jpg"), std::string::npos);
+  EXPECT_NE(html.find("000001: PSNR 25.5 dB, SSIM 0.8"), std::string::npos);
+  EXPECT_NE(html.find("lowest instance coverage 85.0 %"), std::string::npos);
+  EXPECT_NE(html.find("pose corrections median 4.0 mm"), std::string::npos);
   EXPECT_NE(html.find("triage_thumb_000005.jpg"), std::string::npos);
   EXPECT_NE(html.find("frame 5: relative sharpness 0.41 &lt; 0.6 &amp; &quot;blurred&quot;"), std::string::npos);
   ASSERT_EQ(viewers.size(), 1u) << "the report links one viewer per splat stage";

@@ -5,6 +5,7 @@
 #include <random>
 #include <sstream>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "core/error.h"
@@ -101,6 +102,7 @@ TEST(TrainSplat, ResumeEqualsAnUninterruptedRun) {
   o.densify_every = 20, o.densify_from = 20, o.opacity_reset_every = 40, o.max_gaussians = 1000;
   // Progressive resolution (default on) changes level at 25 and 50; higher SH every 3rd step.
   o.sh_degree_every = 20, o.sh_rest_every = 3;
+  o.curve_every = 10, o.curve_test_every = 20;
   const auto full = TempDir("full"), parts = TempDir("parts");
   TrainSplat(o, data, full);
   o.halt_after = 50;
@@ -112,6 +114,52 @@ TEST(TrainSplat, ResumeEqualsAnUninterruptedRun) {
   EXPECT_EQ(second["iterations"], 100);
   EXPECT_EQ(FileBytes(full / "model.ply"), FileBytes(parts / "model.ply"));
   EXPECT_EQ(FileBytes(full / "checkpoint.bin"), FileBytes(parts / "checkpoint.bin"));
+  EXPECT_EQ(FileBytes(full / "curve.csv"), FileBytes(parts / "curve.csv"));
+}
+
+TEST(TrainSplat, TrainingCurveHasARowPerWindowAndTheHeldOutFigures) {
+  const TrainingData data = SyntheticData(Truth(), 24, 64, 48);
+  SplatOptions o = SmallRun(100);
+  o.curve_every = 10, o.curve_test_every = 50;
+  const auto dir = TempDir("curve");
+  const nlohmann::json m = TrainSplat(o, data, dir);
+  std::istringstream csv(FileBytes(dir / "curve.csv"));
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_EQ(line, "iteration,loss,psnr,gaussians,test_psnr,test_psnr_masked");
+  std::vector<std::vector<std::string>> rows;
+  while (std::getline(csv, line)) {
+    std::vector<std::string> f;
+    std::istringstream fields(line + ",");  // the trailing empty field counts
+    for (std::string field; std::getline(fields, field, ',');) f.push_back(field);
+    rows.push_back(f);
+  }
+  ASSERT_EQ(rows.size(), 10u);
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    ASSERT_EQ(rows[i].size(), 6u) << i;
+    EXPECT_EQ(std::stoi(rows[i][0]), 10 * int(i + 1));
+    EXPECT_EQ(rows[i][4].empty(), i != 4 && i != 9) << "held-out PSNR at 50 and at the end only, row " << i;
+  }
+  EXPECT_LT(std::stod(rows[9][1]), std::stod(rows[0][1]));  // the loss falls
+  EXPECT_EQ(rows[9][4], fmt::format("{:.6f}", m["psnr"].get<double>()));  // the last row is the final evaluation
+  EXPECT_EQ(std::stoul(rows[9][3]), m["gaussians"].get<std::size_t>());
+  o.curve_every = 0;
+  TrainSplat(o, data, TempDir("no_curve"));
+  EXPECT_FALSE(std::filesystem::exists(TempDir("no_curve") / "curve.csv"));
+}
+
+TEST(ErrorMap, BlackWhereRenderAndTruthAgreeBrightWhereTheyDiffer) {
+  const int w = 4, h = 2;
+  std::vector<float> truth(3 * w * h, 0.5f), render = truth;
+  for (int c = 0; c < 3; ++c) render[c * w * h + 1] = 0.8f;  // pixel (1, 0) off by 0.3 in every channel
+  const cv::Mat map = ErrorMapToBgr8(render, truth, w, h);
+  ASSERT_EQ(map.type(), CV_8UC3);
+  const cv::Vec3b agree = map.at<cv::Vec3b>(0, 0), differ = map.at<cv::Vec3b>(0, 1);
+  EXPECT_LT(agree[0] + agree[1] + agree[2], 30);
+  EXPECT_GT(differ[0] + differ[1] + differ[2], 400);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      if (x != 1 || y != 0) EXPECT_EQ(map.at<cv::Vec3b>(y, x), agree);
 }
 
 TEST(TrainSplat, BatchedOptimiserStepsTrainAndResumeExactly) {
