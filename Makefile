@@ -17,7 +17,7 @@ SLURM_PACKAGES = slurmctld slurmd slurm-client munge
 # Peers the benchmarks compare against (not needed for build or tests).
 BENCH_PACKAGES = libompl-dev colmap python3-numpy python3-scipy python3-pil python3-opencv python3-torch
 
-.PHONY: all deps bench-deps build test test-fast test-asan test-asan-fast demo bench clean fuzz-deps fuzz-build fuzz fuzz-smoke
+.PHONY: all deps bench-deps build test test-fast test-asan test-asan-fast test-tsan demo bench clean fuzz-deps fuzz-build fuzz fuzz-smoke
 
 all: build
 
@@ -59,6 +59,25 @@ test-asan-fast: deps $(ASAN_BUILD)/CMakeCache.txt
 	cmake --build $(ASAN_BUILD) -j $(JOBS) --target $(ASAN_FAST_TESTS)
 	cd $(ASAN_BUILD) && $(SANITIZER_ENV) ctest --output-on-failure -j $(JOBS) \
 	  -R '^($(subst $(eval) ,|,$(strip $(ASAN_FAST_TESTS))))$$' $(CTEST_FLAGS)
+
+# ThreadSanitizer build (clang-16) in build-tsan, like build-asan, of the stage engine's tests: the
+# local executor's worker threads, and the Slurm executor with this test binary as its jobs.
+# clang-16 and its runtimes come with the fuzz build's packages. Any report fails the test (TSan
+# exits 66). Debian's clang-16 runtime looks for llvm-16's symbolizer, which is not installed;
+# another version's names the lines as well.
+TSAN_BUILD ?= build-tsan
+TSAN_TESTS = pipeline_engine_test pipeline_slurm_test
+LLVM_SYMBOLIZER ?= $(firstword $(wildcard /usr/lib/llvm-16/bin/llvm-symbolizer /usr/bin/llvm-symbolizer))
+TSAN_ENV = TSAN_OPTIONS=second_deadlock_stack=1$(if $(LLVM_SYMBOLIZER),:external_symbolizer_path=$(LLVM_SYMBOLIZER))
+
+$(TSAN_BUILD)/CMakeCache.txt:
+	cmake -S . -B $(TSAN_BUILD) -DCMAKE_BUILD_TYPE=RelWithDebInfo '-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1 -DNDEBUG' \
+	  -DTSAN=ON -DMAVIS_BENCHMARKS=OFF -DCMAKE_C_COMPILER=clang-16 -DCMAKE_CXX_COMPILER=clang++-16 $(CMAKE_FLAGS)
+
+test-tsan: fuzz-deps $(TSAN_BUILD)/CMakeCache.txt
+	cmake --build $(TSAN_BUILD) -j $(JOBS) --target $(TSAN_TESTS)
+	cd $(TSAN_BUILD) && $(TSAN_ENV) ctest --output-on-failure -j $(JOBS) \
+	  -R '^($(subst $(eval) ,|,$(strip $(TSAN_TESTS))))$$' $(CTEST_FLAGS)
 
 # Unit tests only: the slow end-to-end label is skipped.
 test-fast: build

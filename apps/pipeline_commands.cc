@@ -86,12 +86,12 @@ void RunConfig(const nlohmann::json& config, const fs::path& config_dir, const R
                       "--slurm-stage-cpus: '{}' is not a stage type ({})", type, fmt::join(known, ", "));
   }
   // A config rejected here leaves nothing behind, not even the work folder and its lock.
-  CheckBatchOptions(NormalizeBatchConfig(config, config_dir));
+  const CheckedBatch batch = CheckBatch(config, config_dir);
   WorkLock lock(options.work);
   if (RemoveStaleStaging(options.work) > 0) spdlog::info("resuming after an interrupted run");
   std::unique_ptr<Executor> executor = args.executor == "slurm" ? MakeSlurmExecutor(options.work, args.slurm)
                                                                 : MakeLocalExecutor(args.parallel_stages);
-  const BatchResult result = RunBatch(config, config_dir, options, *executor);
+  const BatchResult result = RunBatch(batch, options, *executor);
   int cached = 0;
   for (const auto& s : result.stages) cached += s.cached;
   std::printf("%zu stages (%d cached, %zu run); report: %s\n", result.stages.size(), cached,

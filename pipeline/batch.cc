@@ -252,11 +252,15 @@ void AddSplat(const nlohmann::json& config, const Selected& s, const std::string
 
 }  // namespace
 
-BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_dir, const RunOptions& options,
-                     Executor& executor) {
+CheckedBatch CheckBatch(const nlohmann::json& config, const fs::path& config_dir) {
+  CheckedBatch batch(NormalizeBatchConfig(config, config_dir), config.contains("fly"));
+  CheckBatchOptions(batch.config());
+  return batch;
+}
+
+BatchResult RunBatch(const CheckedBatch& batch, const RunOptions& options, Executor& executor) {
   RegisterBuiltinStages();
-  const nlohmann::json config = NormalizeBatchConfig(raw_config, config_dir);
-  CheckBatchOptions(config);
+  const nlohmann::json& config = batch.config();
   std::vector<StageSpec> specs;
   std::vector<Selected> selected;
   const auto add_report = [&](BatchResult* result) {
@@ -305,7 +309,7 @@ BatchResult RunBatch(const nlohmann::json& raw_config, const fs::path& config_di
   selected = SelectInstances(config, dir_of("segment"), dir_of("site") / "site");
   MAVIS_CHECK_INPUT(!selected.empty(), "segmentation found no instance of the classes {} to inspect",
                     config["instances"]["classes"].dump());
-  if (raw_config.contains("fly")) {
+  if (batch.fly()) {
     // The autonomous flight: one plan and one mission over the selected instances, or over every
     // instance of the plan with only the selected ones' frames triaged, refined and modelled.
     nlohmann::json ids = nlohmann::json::array();

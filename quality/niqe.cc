@@ -9,11 +9,15 @@
 #include <cstring>
 #include <limits>
 #include <mutex>
+#include <optional>
+#include <set>
+#include <sstream>
 #include <stdexcept>
 #include <string_view>
 
 #include <Eigen/Eigenvalues>
 #include <opencv2/imgproc.hpp>
+#include <yaml-cpp/eventhandler.h>
 #include <yaml-cpp/yaml.h>
 
 #include "core/error.h"
@@ -558,59 +562,166 @@ NiqeModel FitNiqeModel(const std::vector<std::filesystem::path>& images, const N
   return ModelFromBlocks(blocks, fmt::format("fit of {} images", images.size()));
 }
 
+namespace {
+
+// What ParseNiqeModel reads of one field (mu or cov), gathered from the parser's events.
+struct MatrixField {
+  bool present = false;  // the key is there with a value that is not null
+  bool is_map = false;
+  bool alias = false;    // a value read here is a YAML alias
+  // The scalars of rows and cols, "" for a value that is no scalar (so no whole number either).
+  std::optional<std::string> rows, cols;
+  bool has_data = false, data_is_sequence = false;
+  std::size_t count = 0;       // values in data
+  std::vector<double> values;  // the first kNiqeFeatures² of them
+  std::string problem;         // the first value that is no finite number, as an error
+};
+
+// Reads the two fields from yaml-cpp's parser events instead of a YAML::Node tree, which
+// allocates several objects per value: 1 332 values made a well-formed model take ~6 ms under
+// the fuzzer's ASan (docs/fuzzing.md). The first occurrence of a key counts, as for the lookup
+// of a key in a YAML::Node; everything else is skipped whatever its nesting.
+class ModelEvents : public YAML::EventHandler {
+ public:
+  bool root_is_map = false;
+  MatrixField mu, cov;
+
+  void OnDocumentStart(const YAML::Mark&) override {}
+  void OnDocumentEnd() override {}
+  void OnNull(const YAML::Mark&, YAML::anchor_t) override { Value(Kind::kNull, nullptr); }
+  void OnAlias(const YAML::Mark&, YAML::anchor_t) override { Value(Kind::kAlias, nullptr); }
+  void OnScalar(const YAML::Mark&, const std::string&, YAML::anchor_t, const std::string& value) override {
+    Value(Kind::kScalar, &value);
+  }
+  void OnSequenceStart(const YAML::Mark&, const std::string&, YAML::anchor_t, YAML::EmitterStyle::value) override {
+    Value(Kind::kSequence, nullptr);
+  }
+  void OnMapStart(const YAML::Mark&, const std::string&, YAML::anchor_t, YAML::EmitterStyle::value) override {
+    Value(Kind::kMap, nullptr);
+  }
+  void OnSequenceEnd() override { stack_.pop_back(); }
+  void OnMapEnd() override { stack_.pop_back(); }
+
+ private:
+  enum class Kind { kScalar, kNull, kAlias, kSequence, kMap };
+  enum class Role { kSkip, kRoot, kMatrix, kData };
+  // One open mapping or sequence; for a mapping that is read, whether the next event is a key,
+  // the key whose value comes next ("" for one that is no scalar) and the keys met so far.
+  struct Frame {
+    Role role;
+    MatrixField* field = nullptr;
+    bool want_key = true;
+    std::string key;
+    std::set<std::string> seen;
+  };
+
+  void Value(Kind kind, const std::string* scalar) {
+    Role child = Role::kSkip;
+    MatrixField* field = nullptr;
+    if (stack_.empty()) {
+      root_is_map = kind == Kind::kMap;
+      if (root_is_map) child = Role::kRoot;
+    } else if (Frame& top = stack_.back(); (top.role == Role::kRoot || top.role == Role::kMatrix) && top.want_key) {
+      top.key = kind == Kind::kScalar ? *scalar : "";
+      top.want_key = false;
+    } else {
+      if (top.role == Role::kRoot) {
+        field = top.key == "mu" ? &mu : top.key == "cov" ? &cov : nullptr;
+        if (field != nullptr && top.seen.insert(top.key).second) child = Field(*field, kind);
+      } else if (top.role == Role::kMatrix) {
+        field = top.field;
+        if (top.seen.insert(top.key).second) child = MatrixKey(*field, top.key, kind, scalar);
+      } else if (top.role == Role::kData) {
+        Element(*top.field, kind, scalar);
+      }
+      top.want_key = true;
+    }
+    if (kind == Kind::kSequence || kind == Kind::kMap) stack_.push_back(Frame{child, field, true, "", {}});
+  }
+
+  Role Field(MatrixField& f, Kind kind) {
+    f.present = kind != Kind::kNull;
+    f.alias = kind == Kind::kAlias;
+    f.is_map = kind == Kind::kMap;
+    return f.is_map ? Role::kMatrix : Role::kSkip;
+  }
+
+  Role MatrixKey(MatrixField& f, const std::string& key, Kind kind, const std::string* scalar) {
+    f.alias |= kind == Kind::kAlias && (key == "rows" || key == "cols" || key == "data");
+    if (key == "rows") f.rows = kind == Kind::kScalar ? *scalar : "";
+    if (key == "cols") f.cols = kind == Kind::kScalar ? *scalar : "";
+    if (key != "data") return Role::kSkip;
+    f.has_data = true;
+    f.data_is_sequence = kind == Kind::kSequence;
+    if (f.data_is_sequence) f.values.reserve(static_cast<std::size_t>(kNiqeFeatures * kNiqeFeatures));
+    return f.data_is_sequence ? Role::kData : Role::kSkip;
+  }
+
+  void Element(MatrixField& f, Kind kind, const std::string* scalar) {
+    const std::size_t i = f.count++;
+    f.alias |= kind == Kind::kAlias;
+    if (!f.problem.empty()) return;
+    // from_chars, not a stringstream per value as yaml-cpp's as<double>() converts.
+    double v = 0;
+    std::string_view t = kind == Kind::kScalar ? std::string_view(*scalar) : std::string_view();
+    if (!t.empty() && t.front() == '+') t.remove_prefix(1);
+    const auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
+    if (t.empty() || ec != std::errc() || end != t.data() + t.size()) {
+      f.problem = fmt::format("value {} is not a number", i);
+    } else if (!std::isfinite(v)) {
+      f.problem = "has non-finite values";
+    } else if (f.values.size() < static_cast<std::size_t>(kNiqeFeatures * kNiqeFeatures)) {
+      f.values.push_back(v);
+    }
+  }
+
+  std::vector<Frame> stack_;
+};
+
+// The field's values, checked against the expected shape.
+std::vector<double> MatrixValues(const MatrixField& f, const char* name, int rows, int cols, const std::string& where) {
+  MAVIS_CHECK_INPUT(f.present, "{}: field '{}' is missing", where, name);
+  MAVIS_CHECK_INPUT(!f.alias, "{}: field '{}' uses a YAML alias, which a NIQE model does not", where, name);
+  MAVIS_CHECK_INPUT(f.is_map && f.rows && f.cols && f.has_data,
+                    "{}: field '{}' is not an opencv-matrix (rows, cols, data)", where, name);
+  long long r = 0, c = 0;
+  try {
+    r = YAML::Node(*f.rows).as<long long>();
+    c = YAML::Node(*f.cols).as<long long>();
+  } catch (const YAML::Exception&) {
+    ThrowInput("{}: field '{}' has no whole rows and cols", where, name);
+  }
+  MAVIS_CHECK_INPUT(r == rows && c == cols, "{}: field '{}' is {}x{}, expected {}x{}", where, name, r, c, rows, cols);
+  MAVIS_CHECK_INPUT(f.data_is_sequence && f.count == static_cast<std::size_t>(rows) * cols,
+                    "{}: field '{}' has {} values, expected {}", where, name, f.data_is_sequence ? f.count : 0,
+                    rows * cols);
+  MAVIS_CHECK_INPUT(f.problem.empty(), "{}: field '{}' {}", where, name, f.problem);
+  return f.values;
+}
+
+}  // namespace
+
 // OpenCV's YAML layout (`!!opencv-matrix` with rows, cols, dt, data) read with yaml-cpp:
 // OpenCV 4.6's own parser loops forever on some corrupt files (docs/fuzzing.md).
 NiqeModel ParseNiqeModel(const std::string& yaml, const std::string& where) {
-  std::string text = yaml;
-  // OpenCV writes "%YAML:1.0", which is no YAML directive; the document follows on the next line.
-  if (text.rfind("%YAML:", 0) == 0) text.erase(0, std::min(text.find('\n'), text.size()));
-  YAML::Node root;
+  std::istringstream in(yaml);
+  // OpenCV writes "%YAML:1.0", which is no YAML directive; the document follows on the next line
+  // (read from its newline, so that yaml-cpp's line numbers stay the file's).
+  if (yaml.rfind("%YAML:", 0) == 0) in.seekg(static_cast<std::streamoff>(std::min(yaml.find('\n'), yaml.size())));
+  ModelEvents events;
   try {
-    root = YAML::Load(text);
+    YAML::Parser parser(in);
+    parser.HandleNextDocument(events);
   } catch (const YAML::Exception& e) {
     ThrowInput("{}: not a YAML file: {}", where, e.what());
   }
-  MAVIS_CHECK_INPUT(root.IsMap(), "{}: not a YAML mapping with the fields 'mu' and 'cov'", where);
-  auto read = [&](const char* name, int rows, int cols) {
-    const YAML::Node node = root[name];
-    MAVIS_CHECK_INPUT(node.IsDefined() && !node.IsNull(), "{}: field '{}' is missing", where, name);
-    MAVIS_CHECK_INPUT(node.IsMap() && node["rows"] && node["cols"] && node["data"],
-                      "{}: field '{}' is not an opencv-matrix (rows, cols, data)", where, name);
-    long long r = 0, c = 0;
-    try {
-      r = node["rows"].as<long long>();
-      c = node["cols"].as<long long>();
-    } catch (const YAML::Exception&) {
-      ThrowInput("{}: field '{}' has no whole rows and cols", where, name);
-    }
-    MAVIS_CHECK_INPUT(r == rows && c == cols, "{}: field '{}' is {}x{}, expected {}x{}", where, name, r, c, rows, cols);
-    const YAML::Node data = node["data"];
-    MAVIS_CHECK_INPUT(data.IsSequence() && data.size() == static_cast<std::size_t>(rows) * cols,
-                      "{}: field '{}' has {} values, expected {}", where, name, data.IsSequence() ? data.size() : 0,
-                      rows * cols);
-    cv::Mat m(rows, cols, CV_64F);
-    int i = 0;
-    for (const YAML::Node& value : data) {
-      // from_chars, not as<double>(): yaml-cpp converts through a stringstream per value, which
-      // made a 5 KB model take most of the fuzzer's 1 s under ASan.
-      double v = 0;
-      std::string_view t = value.IsScalar() ? std::string_view(value.Scalar()) : std::string_view();
-      if (!t.empty() && t.front() == '+') t.remove_prefix(1);
-      const auto [end, ec] = std::from_chars(t.data(), t.data() + t.size(), v);
-      MAVIS_CHECK_INPUT(!t.empty() && ec == std::errc() && end == t.data() + t.size(),
-                        "{}: field '{}' value {} is not a number", where, name, i);
-      MAVIS_CHECK_INPUT(std::isfinite(v), "{}: field '{}' has non-finite values", where, name);
-      m.at<double>(i / cols, i % cols) = v;
-      ++i;
-    }
-    return m;
-  };
-  const cv::Mat mu = read("mu", 1, kNiqeFeatures);
-  const cv::Mat cov = read("cov", kNiqeFeatures, kNiqeFeatures);
+  MAVIS_CHECK_INPUT(events.root_is_map, "{}: not a YAML mapping with the fields 'mu' and 'cov'", where);
+  const std::vector<double> mu = MatrixValues(events.mu, "mu", 1, kNiqeFeatures, where);
+  const std::vector<double> cov = MatrixValues(events.cov, "cov", kNiqeFeatures, kNiqeFeatures, where);
   NiqeModel model;
-  for (int c = 0; c < kNiqeFeatures; ++c) model.mu(c) = mu.at<double>(0, c);
+  for (int c = 0; c < kNiqeFeatures; ++c) model.mu(c) = mu[c];
   for (int r = 0; r < kNiqeFeatures; ++r) {
-    for (int c = 0; c < kNiqeFeatures; ++c) model.cov(r, c) = cov.at<double>(r, c);
+    for (int c = 0; c < kNiqeFeatures; ++c) model.cov(r, c) = cov[r * kNiqeFeatures + c];
   }
   const double asym = (model.cov - model.cov.transpose()).cwiseAbs().maxCoeff();
   MAVIS_CHECK_INPUT(asym <= 1e-9 * std::max(1.0, model.cov.cwiseAbs().maxCoeff()),

@@ -90,7 +90,17 @@ TEST_F(BatchConfig, FlyExcludesTheScriptedOrbit) {
   EXPECT_NE(ErrorOf([&] { NormalizeBatchConfig({{"fly", nullptr}, {"capture", {{"fps", 2.0}}}}, dir_); })
                 .find("fly.capture"),
             std::string::npos);
-  EXPECT_EQ(ErrorOf([&] { CheckBatchOptions(NormalizeBatchConfig(DemoConfig(), dir_)); }), "");
+  EXPECT_EQ(ErrorOf([&] { CheckBatch(DemoConfig(), dir_); }), "");
+}
+
+// The normalized config has every key, so CheckBatch keeps whether `fly` was given at all: a
+// bare `fly:` is the autonomous flight with default options.
+TEST_F(BatchConfig, CheckedBatchKnowsWhetherTheConfigFlies) {
+  EXPECT_TRUE(CheckBatch(DemoConfig(), dir_).fly());
+  EXPECT_TRUE(CheckBatch({{"fly", nullptr}}, dir_).fly());
+  EXPECT_FALSE(CheckBatch(nlohmann::json::object(), dir_).fly());
+  EXPECT_FALSE(CheckBatch({{"orbit", {{"distance", 2.0}}}}, dir_).fly());
+  EXPECT_TRUE(CheckBatch(nlohmann::json::object(), dir_).config()["fly"].empty());
 }
 
 TEST_F(BatchConfig, InstancesFlyIsSelectedOrAllAndNeedsTheFlight) {
@@ -118,7 +128,7 @@ TEST(StageOptions, PartialNestedOptionsKeepTheEnclosingDefaults) {
 
 TEST_F(BatchConfig, OptionTyposStopTheBatchBeforeAnyWork) {
   const auto check = [&](const nlohmann::json& config) {
-    return ErrorOf([&] { CheckBatchOptions(NormalizeBatchConfig(config, dir_)); });
+    return ErrorOf([&] { CheckBatch(config, dir_); });
   };
   EXPECT_NE(check({{"splat", {{"iteratons", 5}}}}).find("splat: unknown option 'iteratons'"), std::string::npos);
   EXPECT_NE(check({{"refine", {{"features", {{"max_featurs", 5}}}}}}).find("refine.features: unknown option 'max_featurs'"),

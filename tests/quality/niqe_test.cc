@@ -265,6 +265,48 @@ TEST_F(NiqeFiles, LyingMatrixSizeFailsBeforeAllocating) {
                InputError);
 }
 
+// The model is read from yaml-cpp's parser events, not a YAML::Node tree (which made a valid
+// model take 6 ms under the fuzzer's ASan, docs/fuzzing.md): what the tree's lookups did holds.
+TEST_F(NiqeFiles, ModelReaderKeepsTheRulesOfTheNodeLookups) {
+  // `n` values, 1 where i % `diagonal` == 0, else 0: mu all ones, cov the identity.
+  const auto values = [](int n, int diagonal) {
+    std::string s = "[ ";
+    for (int i = 0; i < n; ++i) s += std::string(i ? ", " : "") + (i % diagonal == 0 ? "1." : "0.");
+    return s + " ]";
+  };
+  const std::string mu = "{rows: 1, cols: 36, data: " + values(36, 1) + "}";
+  const std::string cov = "!!opencv-matrix\n   data: " + values(1296, 37) + "\n   dt: d\n   cols: 36\n   rows: 36\n";
+  const auto error = [](const std::string& yaml) {
+    try {
+      ParseNiqeModel(yaml, "m.yml");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  // Keys in any order, and other fields of any nesting skipped.
+  const std::string other = "name: {nested: [1, {mu: 5}], cov: x}\n? [complex, key]\n: 3\n";
+  const NiqeModel m = ParseNiqeModel("%YAML:1.0\n---\n" + other + "cov: " + cov + "mu: " + mu + "\n", "m.yml");
+  EXPECT_EQ(m.mu(0), 1.0);
+  EXPECT_EQ(m.cov(1, 1), 1.0);
+  EXPECT_EQ(m.cov(0, 1), 0.0);
+  // The first of two equal keys counts, in the file and in a matrix.
+  EXPECT_EQ(error("mu: " + mu + "\nmu: 5\ncov: " + cov), "");
+  EXPECT_NE(error("mu: 5\nmu: " + mu + "\ncov: " + cov).find("field 'mu' is not an opencv-matrix"), std::string::npos);
+  EXPECT_NE(error("mu: {rows: 2, rows: 1, cols: 36, data: " + values(36, 1) + "}\ncov: " + cov).find("'mu' is 2x36"),
+            std::string::npos);
+  // Null is missing; an alias is refused (OpenCV never writes one); the first bad value is named.
+  EXPECT_NE(error("mu: ~\ncov: " + cov).find("field 'mu' is missing"), std::string::npos);
+  EXPECT_NE(error("mu: &m " + mu + "\ncov: *m\n").find("field 'cov' uses a YAML alias"), std::string::npos);
+  std::string bad = values(36, 1);
+  bad.replace(bad.find("1., 1."), 6, "1., x, .inf");
+  bad.erase(bad.rfind(", 1."), 4);
+  EXPECT_NE(error("mu: {rows: 1, cols: 36, data: " + bad + "}\ncov: " + cov).find("field 'mu' value 1 is not a number"),
+            std::string::npos);
+  // yaml-cpp's line numbers are the file's, "%YAML:1.0" counted.
+  EXPECT_NE(error("%YAML:1.0\n---\nmu: [ 1,\n").find("line 4, column 1"), std::string::npos);
+}
+
 TEST_F(NiqeFiles, BadImagesGiveClearErrors) {
   NiqeModel model;
   model.mu.setZero();
