@@ -7,6 +7,7 @@
 #include <thread>
 #include <vector>
 
+#include <immintrin.h>
 #include <tbb/blocked_range.h>
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
@@ -15,7 +16,25 @@ namespace mavis {
 namespace {
 std::atomic<int> g_num_threads{0};
 std::unique_ptr<tbb::global_control> g_control;
+
+// MXCSR: the low six bits are the sticky exception flags, the rest the control bits.
+constexpr unsigned kExceptionFlags = 0x3f;
+constexpr unsigned kDefaultControl = 0x1f80;  // round to nearest, every exception masked
+
+// Runs fn(begin, end) with this thread's control bits set to `control`, then restores them.
+void RunInEnvironment(unsigned control, const std::function<void(std::size_t, std::size_t)>& fn, std::size_t begin,
+                      std::size_t end) {
+  const unsigned saved = _mm_getcsr();
+  struct Restore {
+    unsigned csr;
+    ~Restore() { _mm_setcsr(csr); }
+  } restore{saved};
+  _mm_setcsr(control | (saved & kExceptionFlags));
+  fn(begin, end);
+}
 }  // namespace
+
+void ResetFloatingPointEnvironment() { _mm_setcsr(kDefaultControl | (_mm_getcsr() & kExceptionFlags)); }
 
 void SetNumThreads(int num_threads) {
   g_num_threads = std::max(0, num_threads);
@@ -35,7 +54,13 @@ void ParallelFor(std::size_t n, const std::function<void(std::size_t, std::size_
     fn(0, n);
     return;
   }
-#if defined(__SANITIZE_THREAD__)
+  const unsigned control = _mm_getcsr() & ~kExceptionFlags;
+#if defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+#define MAVIS_THREAD_SANITIZER 1  // clang's spelling; GCC defines __SANITIZE_THREAD__
+#endif
+#endif
+#if defined(__SANITIZE_THREAD__) || defined(MAVIS_THREAD_SANITIZER)
   // ThreadSanitizer does not see the synchronisation of Debian's (uninstrumented) TBB and
   // reports its task recycling as races: under TSan the range is split over plain threads.
   const std::size_t chunks = std::min<std::size_t>(NumThreads(), (n + grain - 1) / std::max<std::size_t>(1, grain));
@@ -45,7 +70,7 @@ void ParallelFor(std::size_t n, const std::function<void(std::size_t, std::size_
   for (std::size_t c = 0; c < chunks; ++c) {
     threads.emplace_back([&, c] {
       try {
-        fn(c * step, std::min(n, (c + 1) * step));
+        RunInEnvironment(control, fn, c * step, std::min(n, (c + 1) * step));
       } catch (...) {
         errors[c] = std::current_exception();
       }
@@ -57,7 +82,7 @@ void ParallelFor(std::size_t n, const std::function<void(std::size_t, std::size_
   }
 #else
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, std::max<std::size_t>(1, grain)),
-                    [&](const tbb::blocked_range<std::size_t>& r) { fn(r.begin(), r.end()); });
+                    [&](const tbb::blocked_range<std::size_t>& r) { RunInEnvironment(control, fn, r.begin(), r.end()); });
 #endif
 }
 

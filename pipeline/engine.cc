@@ -97,10 +97,14 @@ class LocalExecutor : public Executor {
   int parallel_;
 };
 
+// Stages start on several threads at once: gmtime_r, as std::gmtime's result is one static
+// buffer that another stage's call overwrites (found by ThreadSanitizer, docs/testing.md).
 std::string NowIso() {
   const std::time_t t = std::time(nullptr);
+  std::tm utc{};
+  ::gmtime_r(&t, &utc);
   char buf[32];
-  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &utc);
   return buf;
 }
 
@@ -306,6 +310,9 @@ void ExecuteStage(const fs::path& work, const StageSpec& spec, const std::string
   spdlog::info("[{}] running", spec.id);
   const std::string started = NowIso();
   const auto t0 = std::chrono::steady_clock::now();
+  // Whatever ran before in this process (another stage's libraries) must not change this one's
+  // numbers: the demo's splat model differed by 2 dB after a flight left flush-to-zero on.
+  ResetFloatingPointEnvironment();
   nlohmann::json metrics = type.run(ctx);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 

@@ -4,6 +4,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "tests/capture/test_scenes.h"
+#include "tests/float_environment.h"
 
 namespace mavis {
 namespace {
@@ -23,6 +24,24 @@ Rigid3d LookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target) {
   Eigen::Matrix3d world_from_cam_r;
   world_from_cam_r << x, y, z;
   return Rigid3d(Eigen::Quaterniond(world_from_cam_r), eye).Inverse();
+}
+
+// Rendering must not leave flush-to-zero or denormals-are-zero behind in the calling thread or
+// the pool: a later stage in the same process (the splat trainer) would compute differently
+// than when run alone.
+TEST(RendererTest, LeavesTheFloatingPointEnvironmentAlone) {
+  const std::set<unsigned> before = test::FloatEnvironments();
+  Site site;
+  site.bounds_min = Eigen::Vector3d(-5, -5, 0);
+  site.bounds_max = Eigen::Vector3d(5, 5, 5);
+  site.materials = {testing::SolidMaterial("white", {255, 255, 255})};
+  testing::AddQuad(site, {-5, 3, -2}, {10, 0, 0}, {0, 0, 8}, Label::kWall, -1, 0);
+  {
+    MAKE_RENDERER_OR_SKIP(renderer, site, Camera::Pinhole(64, 48, 50, 50, 32, 24), RenderOptions());
+    renderer->RenderImage({LookAt({0.1, 0.0, 1.5}, {0.0, 3.0, 1.5})}, 1);
+    EXPECT_EQ(test::FloatEnvironments(), before) << "after rendering";
+  }
+  EXPECT_EQ(test::FloatEnvironments(), before) << "after the renderer is gone";
 }
 
 // A black wall with small white squares at known positions; the lamps are off.

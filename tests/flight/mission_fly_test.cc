@@ -12,6 +12,7 @@
 #include "datasets/tum.h"
 #include "flight/mission/fly.h"
 #include "flight/mission/plan_stage.h"
+#include "tests/float_environment.h"
 
 namespace mavis {
 namespace {
@@ -55,12 +56,15 @@ TEST(Fly, ScansAColumnWithoutCollisions) {
   options.capture.msaa = 1;
   options.capture.pose_noise_m = 0.01;
   nlohmann::json j;
+  const std::set<unsigned> float_environments = test::FloatEnvironments();
   try {
     j = RunFly(options, site_dir, root / "plan", root / "log");
   } catch (const RenderContextError& e) {
     fs::remove_all(root);
     GTEST_SKIP() << "no EGL/OpenGL context: " << e.what();
   }
+  // A later stage in the same process (the splat trainer) must compute as it would alone.
+  EXPECT_EQ(test::FloatEnvironments(), float_environments) << "the flight changed the floating-point environment";
   EXPECT_EQ(j["collisions"], 0);
   EXPECT_GT(j["min_clearance"].get<double>(), options.body_radius);
   ASSERT_EQ(j["instances"].size(), 1u);

@@ -9,6 +9,8 @@
 #include <fstream>
 #include <thread>
 
+#include <immintrin.h>
+
 #include <gtest/gtest.h>
 
 #include "core/error.h"
@@ -37,6 +39,16 @@ void RegisterTestStages() {
                            {"end_us", std::chrono::duration_cast<us>(end.time_since_epoch()).count()}};
                      }});
   RegisterStageType({"fail", 1, [](const StageContext&) -> nlohmann::json { ThrowInput("stage failed on purpose"); }});
+  // Leaves flush-to-zero and denormals-are-zero on, as a library might.
+  RegisterStageType({"leave_ftz", 1, [](const StageContext& ctx) {
+                       _mm_setcsr(_mm_getcsr() | 0x8040);
+                       WriteFileAtomic(ctx.out_dir / "out.txt", "ftz");
+                       return nlohmann::json::object();
+                     }});
+  RegisterStageType({"record_fp", 1, [](const StageContext& ctx) {
+                       WriteFileAtomic(ctx.out_dir / "out.txt", "fp");
+                       return nlohmann::json{{"mxcsr", _mm_getcsr() & ~0x3fu}};
+                     }});
 }
 
 class Engine : public ::testing::Test {
@@ -226,6 +238,20 @@ TEST_F(Engine, FailureStopsDependentsOnlyAndWritesNothing) {
   EXPECT_EQ(CountFiles(work_ / "after_bad"), 0);
   EXPECT_TRUE(fs::exists(work_ / "independent"));
   EXPECT_EQ(CountStaging(), 0);
+}
+
+// A stage computes in the default floating-point environment whatever ran before it in the
+// process: here the calling thread starts with flush-to-zero (threads inherit it) and a stage
+// before it sets it again.
+TEST_F(Engine, EveryStageStartsInTheDefaultFloatingPointEnvironment) {
+  const unsigned before = _mm_getcsr();
+  _mm_setcsr(before | 0x8040);
+  const std::vector<StageOutcome> out =
+      Run({{"leaky", "leave_ftz", {}, {}, {}}, {"after", "record_fp", {}, {{"in", "leaky"}}, {}}});
+  _mm_setcsr(before);
+  ASSERT_EQ(out.size(), 2u);
+  for (const StageOutcome& o : out)
+    if (o.id == "after") EXPECT_EQ(o.manifest["metrics"]["mxcsr"].get<unsigned>(), 0x1f80u);
 }
 
 TEST_F(Engine, GraphErrorsAreInputErrors) {
