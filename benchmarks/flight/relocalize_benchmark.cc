@@ -5,7 +5,7 @@
 // estimator's attitude error). Against the survey's map.ply (with its drift) and the mesh sampled
 // at 400 points/m² (exact). Per map: correct (within 0.1 m and 1° of the truth), rejected,
 // wrong-but-accepted, and time per relocalisation. Writes benchmarks/results/relocalize.json.
-// Run: build/benchmarks/flight/relocalize_benchmark [OUT.json]
+// Run: build-vgicp/benchmarks/flight/relocalize_benchmark [OUT.json]
 //   MAVIS_RELOC_TRIALS=100  MAVIS_RELOC_MAPS=survey,mesh  MAVIS_RELOC_FRAMES=3
 //   MAVIS_RELOC_SURVEY=DIR (reuse DIR/map.ply if present, else write it there)
 #include <chrono>
@@ -91,10 +91,11 @@ nlohmann::json RunMap(const std::string& name, const std::vector<Eigen::Vector3f
   auto start = Clock::now();
   const Relocalizer relocalizer(map, options);
   const double index_seconds = Seconds(start);
-  nlohmann::json out = {{"map", name}, {"map_points", map.size()}, {"map_keypoints", relocalizer.num_map_keypoints()},
+  nlohmann::json out = {{"map", name}, {"map_points", map.size()}, {"structure_cells", relocalizer.num_structure_cells()},
+                        {"floor_z", relocalizer.floor_z()}, {"roof_z", relocalizer.roof_z()},
                         {"index_seconds", index_seconds}};
   int correct = 0, rejected = 0, wrong_accepted = 0, rejected_but_right = 0;
-  std::vector<double> seconds, errors_m, errors_deg;
+  std::vector<double> seconds, match_seconds, errors_m, errors_deg;
   for (std::size_t k = 0; k < trials.size(); ++k) {
     const Trial& t = trials[k];
     const RelocalizationResult r = relocalizer.Relocalize(t.scan, t.gravity_in_scan);
@@ -102,6 +103,7 @@ nlohmann::json RunMap(const std::string& name, const std::vector<Eigen::Vector3f
     const double edeg = RotationAngleDeg(r.map_from_scan.rotation, t.truth.rotation);
     const bool right = em < kCorrectM && edeg < kCorrectDeg;
     seconds.push_back(r.seconds);
+    match_seconds.push_back(r.match_seconds);
     if (r.accepted && right) {
       ++correct;
       errors_m.push_back(em);
@@ -112,11 +114,15 @@ nlohmann::json RunMap(const std::string& name, const std::vector<Eigen::Vector3f
     out["trials"].push_back({{"truth", {t.truth.translation.x(), t.truth.translation.y(), t.truth.translation.z()}},
                              {"scan_points", t.scan.size()}, {"accepted", r.accepted}, {"reason", r.reason},
                              {"error_m", em}, {"error_deg", edeg}, {"fitness", r.fitness},
-                             {"second_fitness", r.second_fitness}, {"keypoints", r.keypoints}, {"matches", r.matches},
-                             {"votes", r.votes}, {"inliers", r.inliers}, {"seconds", r.seconds}});
-    std::printf("%s %3zu: %s %-8s %6.3f m %6.2f deg fitness %.3f / %.3f, %4d keypoints, %3d votes, %3d inliers, %.3f s  %s\n",
+                             {"second_fitness", r.second_fitness}, {"scan_points_2d", r.scan_points},
+                             {"match_score", r.match_score}, {"second_match_score", r.second_match_score},
+                             {"yaw_steps", r.yaw_steps}, {"nodes", r.nodes}, {"match_seconds", r.match_seconds},
+                             {"seconds", r.seconds}});
+    std::printf("%s %3zu: %s %-5s %6.3f m %6.2f deg fitness %.3f / %.3f, score %.3f / %.3f, %4d points, %4d yaws, "
+                "%7lld nodes, match %.3f s, %.3f s  %s\n",
                 name.c_str(), k, r.accepted ? "accepted" : "rejected", right ? "right" : "wrong", em, edeg, r.fitness,
-                r.second_fitness, r.keypoints, r.votes, r.inliers, r.seconds, r.reason.c_str());
+                r.second_fitness, r.match_score, r.second_match_score, r.scan_points, r.yaw_steps,
+                static_cast<long long>(r.nodes), r.match_seconds, r.seconds, r.reason.c_str());
     std::fflush(stdout);
   }
   const double n = static_cast<double>(trials.size());
@@ -127,6 +133,7 @@ nlohmann::json RunMap(const std::string& name, const std::vector<Eigen::Vector3f
                     {"rejected_but_right", rejected_but_right},
                     {"wrong_but_accepted", wrong_accepted},
                     {"median_seconds", Quantile(seconds, 0.5)},
+                    {"median_match_seconds", Quantile(match_seconds, 0.5)},
                     {"p95_seconds", Quantile(seconds, 0.95)},
                     {"max_seconds", Quantile(seconds, 1.0)},
                     {"correct_median_error_m", Quantile(errors_m, 0.5)},
@@ -157,8 +164,9 @@ int main(int argc, char** argv) {
                        {"cores", std::thread::hardware_concurrency()},
                        {"threads_used", NumThreads()},
                        {"load_average_at_start", LoadAverage()}};
-  result["command"] = "build/benchmarks/flight/relocalize_benchmark  (MAVIS_RELOC_TRIALS=" + std::to_string(num_trials) +
-                      " MAVIS_RELOC_FRAMES=" + std::to_string(frames) + " MAVIS_RELOC_MAPS=" + maps + ")";
+  result["command"] = std::string(argv[0]) + "  (MAVIS_RELOC_TRIALS=" + std::to_string(num_trials) +
+                      " MAVIS_RELOC_FRAMES=" + std::to_string(frames) + " MAVIS_RELOC_MAPS=" + maps +
+                      (survey_dir.empty() ? std::string() : " MAVIS_RELOC_SURVEY=" + survey_dir) + ")";
 
   SiteOptions site_options;
   site_options.preset = "paper";
@@ -173,17 +181,18 @@ int main(int argc, char** argv) {
 
   const RelocalizerOptions options;
 
-  result["options"] = {{"feature_voxel", options.feature_voxel}, {"normal_radius", options.normal_radius},
-                       {"feature_radius", options.feature_radius}, {"max_planar_share", options.max_planar_share},
-                       {"max_scan_features", options.max_scan_features}, {"feature_neighbors", options.feature_neighbors},
-                       {"max_normal_z_difference", options.max_normal_z_difference},
-                       {"yaw_step_deg", options.yaw_step_deg}, {"normal_yaw_tolerance_deg", options.normal_yaw_tolerance_deg},
-                       {"max_vote_normal_z", options.max_vote_normal_z}, {"vote_cell", options.vote_cell},
-                       {"inlier_distance", options.inlier_distance},
-                       {"feature_search_epsilon", options.feature_search_epsilon}, {"candidates", options.candidates},
-                       {"coarse_fitness_distance", options.coarse_fitness_distance}, {"hypotheses", options.hypotheses}, {"vgicp_voxel", options.vgicp.voxel_size},
+  result["options"] = {{"grid_resolution", options.grid_resolution}, {"grid_sigma", options.grid_sigma},
+                       {"structure_height", {options.structure_min_height, options.structure_max_height}},
+                       {"horizontal_normal_z", options.horizontal_normal_z},
+                       {"min_structure_points", options.min_structure_points}, {"levels", options.levels},
+                       {"scan_z", {options.scan_min_z, options.scan_max_z}}, {"max_range", options.max_range},
+                       {"max_match_points", options.max_match_points},
+                       {"min_score", options.min_score}, {"hypotheses", options.hypotheses},
+                       {"distinct_distance", options.distinct_distance}, {"distinct_deg", options.distinct_deg},
+                       {"z_step", options.z_step}, {"vgicp_voxel", options.vgicp.voxel_size},
                        {"scan_voxel", options.scan_voxel}, {"fitness_distance", options.fitness_distance},
-                       {"min_fitness", options.min_fitness}, {"min_fitness_margin", options.min_fitness_margin}};
+                       {"min_fitness", options.min_fitness}, {"min_fitness_margin", options.min_fitness_margin},
+                       {"min_misfit_ratio", options.min_misfit_ratio}};
 
   if (maps.find("survey") != std::string::npos) {
     std::vector<Eigen::Vector3f> map;

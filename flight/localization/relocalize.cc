@@ -1,24 +1,14 @@
-// PCL's templates are compiled here, not taken from the prebuilt libraries: those are not built with
-// our -march, so their Eigen members are laid out differently (the prebuilt OpenMP feature
-// estimators corrupted the heap when called from here).
-#define PCL_NO_PRECOMPILE
-
 #include "flight/localization/relocalize.h"
 
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <utility>
 
 #include <Eigen/Geometry>
 #include <fmt/format.h>
-#include <pcl/features/fpfh_omp.h>
-#include <pcl/features/normal_3d_omp.h>
-#include <pcl/kdtree/kdtree_flann.h>
-#include <pcl/point_cloud.h>
-#include <pcl/point_types.h>
-#include <pcl/search/kdtree.h>
 
 #include "core/error.h"
 #include "core/parallel.h"
@@ -27,11 +17,9 @@
 namespace mavis {
 namespace {
 
-using Cloud = pcl::PointCloud<pcl::PointXYZ>;
-using Normals = pcl::PointCloud<pcl::Normal>;
-using Features = pcl::PointCloud<pcl::FPFHSignature33>;
+using Clock = std::chrono::steady_clock;
 
-constexpr int kFpfhBins = 11;  // PCL's FPFH: three 11-bin histograms; bin 5 holds the angle 0
+double Since(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
 
 Eigen::Vector3i IndexOf(const Eigen::Vector3f& p, double inv_size) {
   return (p.cast<double>() * inv_size).array().floor().cast<int>();
@@ -59,300 +47,108 @@ std::vector<Eigen::Vector3f> VoxelCentroids(const std::vector<Eigen::Vector3f>& 
 
 Eigen::Matrix3d Yaw(double yaw) { return Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix(); }
 
-double WrapAngle(double a) { return std::remainder(a, 2 * M_PI); }
-
-// Keypoints of a thinned cloud: points whose FPFH is not that of a plane's interior, with their
-// (oriented) normals and descriptors.
-struct Keypoints {
-  std::vector<Eigen::Vector3f> points, normals;
-  Features::Ptr features = std::make_shared<Features>();
-};
-
-// `orient` may flip normals after PCL turned them towards the origin (the sensor, for a scan).
-template <typename Orient>
-Keypoints FindKeypoints(const std::vector<Eigen::Vector3f>& thinned, const RelocalizerOptions& o, Orient&& orient) {
-  auto cloud = std::make_shared<Cloud>();
-  cloud->reserve(thinned.size());
-  for (const Eigen::Vector3f& p : thinned) cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
-  Keypoints k;
-  if (cloud->size() < 3) return k;
-  auto normals = std::make_shared<Normals>();
-  {
-    pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> estimation(static_cast<unsigned>(NumThreads()));
-    estimation.setInputCloud(cloud);
-    estimation.setSearchMethod(std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>());
-    estimation.setRadiusSearch(o.normal_radius);
-    estimation.compute(*normals);
-  }
-  orient(*cloud, *normals);
-  // FPFH over the points with a normal only (PCL leaves NaN where fewer than 3 neighbours were found).
-  auto valid = std::make_shared<Cloud>();
-  auto valid_normals = std::make_shared<Normals>();
-  for (std::size_t i = 0; i < cloud->size(); ++i) {
-    const pcl::Normal& n = (*normals)[i];
-    if (std::isfinite(n.normal_x) && std::isfinite(n.normal_y) && std::isfinite(n.normal_z)) {
-      valid->push_back((*cloud)[i]);
-      valid_normals->push_back(n);
-    }
-  }
-  if (valid->size() < 3) return k;
-  Features all;
-  pcl::FPFHEstimationOMP<pcl::PointXYZ, pcl::Normal, pcl::FPFHSignature33> fpfh(static_cast<unsigned>(NumThreads()));
-  fpfh.setInputCloud(valid);
-  fpfh.setInputNormals(valid_normals);
-  fpfh.setSearchMethod(std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>());
-  fpfh.setRadiusSearch(o.feature_radius);
-  fpfh.compute(all);
-  for (std::size_t i = 0; i < valid->size(); ++i) {
-    const float* h = all[i].histogram;
-    float sum = 0.0f;
-    for (int b = 0; b < 3 * kFpfhBins; ++b) sum += h[b];
-    if (!std::isfinite(sum) || sum <= 0.0f) continue;
-    const float planar = h[5] + h[kFpfhBins + 5] + h[2 * kFpfhBins + 5];
-    if (planar >= o.max_planar_share * sum) continue;
-    const pcl::PointXYZ& p = (*valid)[i];
-    const pcl::Normal& n = (*valid_normals)[i];
-    k.points.emplace_back(p.x, p.y, p.z);
-    k.normals.emplace_back(n.normal_x, n.normal_y, n.normal_z);
-    k.features->push_back(all[i]);
-  }
-  return k;
-}
-
-// A map has no sensor to face: a normal is turned towards the side along which it runs longer
-// through empty voxels of the thinned map inside the map's bounds (the observed, free side: out of
-// a column, into the hall from a wall, up from the floor).
-void OrientTowardsFreeSpace(const Cloud& cloud, Normals& normals, double voxel, int steps) {
-  std::vector<Eigen::Vector3i> occupied(cloud.size());
-  Eigen::Vector3f lo = Eigen::Vector3f::Constant(INFINITY), hi = -lo;
-  const double inv = 1.0 / voxel;
-  for (std::size_t i = 0; i < cloud.size(); ++i) {
-    const Eigen::Vector3f p = cloud[i].getVector3fMap();
-    occupied[i] = IndexOf(p, inv);
-    lo = lo.cwiseMin(p);
-    hi = hi.cwiseMax(p);
-  }
-  const VoxelTable table(occupied);
-  const auto free_run = [&](const Eigen::Vector3f& p, const Eigen::Vector3f& d) {
-    int run = 0;
-    for (int s = 1; s <= steps; ++s, ++run) {
-      const Eigen::Vector3f q = p + d * static_cast<float>(s * voxel);
-      if ((q.array() < lo.array()).any() || (q.array() > hi.array()).any()) break;
-      if (table.Find(IndexOf(q, inv)) >= 0) break;
-    }
-    return run;
-  };
-  ParallelFor(cloud.size(), [&](std::size_t begin, std::size_t end) {
-    for (std::size_t i = begin; i < end; ++i) {
-      Eigen::Map<Eigen::Vector3f> n = normals[i].getNormalVector3fMap();
-      if (!n.allFinite()) continue;
-      const Eigen::Vector3f p = cloud[i].getVector3fMap();
-      if (free_run(p, -n) > free_run(p, n)) n = -n;
-    }
-  }, 1024);
-}
-
-// Share of `points` (scan frame) that lie within `distance` of the plane of a map voxel, the point's
-// own or a face neighbour, at `map_from_scan`.
-double Fitness(const VgicpTargetMap& map, const std::vector<Eigen::Vector3f>& points, const Rigid3d& map_from_scan,
-               double distance) {
+// Scan points in [begin, end) (scan frame) that lie within `distance` of the plane of a map voxel,
+// the point's own or a face neighbour, at `map_from_scan`.
+std::size_t CountFit(const VgicpTargetMap& map, const std::vector<Eigen::Vector3f>& points, std::size_t begin,
+                     std::size_t end, std::size_t stride, const Rigid3d& map_from_scan, double distance) {
   static const Eigen::Vector3i kNeighbours[7] = {{0, 0, 0}, {1, 0, 0}, {-1, 0, 0}, {0, 1, 0},
                                                  {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
   const double size = map.options().voxel_size, inv = 1.0 / size;
-  std::atomic<std::size_t> fit{0};
-  ParallelFor(points.size(), [&](std::size_t begin, std::size_t end) {
-    std::size_t local = 0;
-    for (std::size_t i = begin; i < end; ++i) {
-      const Eigen::Vector3d q = map_from_scan * points[i].cast<double>();
-      const Eigen::Vector3i index = (q * inv).array().floor().cast<int>();
-      for (const Eigen::Vector3i& offset : kNeighbours) {
-        const int v = map.Find(index + offset);
-        if (v < 0) continue;
-        const Eigen::Vector3d d = q - map.mean(v);
-        if (d.squaredNorm() < size * size && std::abs(map.normal(v).dot(d)) < distance) {
-          ++local;
-          break;
-        }
+  std::size_t fit = 0;
+  for (std::size_t i = begin; i < end; i += stride) {
+    const Eigen::Vector3d q = map_from_scan * points[i].cast<double>();
+    const Eigen::Vector3i index = (q * inv).array().floor().cast<int>();
+    for (const Eigen::Vector3i& offset : kNeighbours) {
+      const int v = map.Find(index + offset);
+      if (v < 0) continue;
+      const Eigen::Vector3d d = q - map.mean(v);
+      if (d.squaredNorm() < size * size && std::abs(map.normal(v).dot(d)) < distance) {
+        ++fit;
+        break;
       }
     }
-    fit += local;
+  }
+  return fit;
+}
+
+// The share of `points` that fit (CountFit), parallel over chunks (integer sums: deterministic).
+double Fitness(const VgicpTargetMap& map, const std::vector<Eigen::Vector3f>& points, const Rigid3d& map_from_scan,
+               double distance) {
+  std::atomic<std::size_t> fit{0};
+  ParallelFor(points.size(), [&](std::size_t begin, std::size_t end) {
+    fit += CountFit(map, points, begin, end, 1, map_from_scan, distance);
   }, 512);
   return points.empty() ? 0.0 : static_cast<double>(fit.load()) / static_cast<double>(points.size());
 }
 
-// A 4-DoF hypothesis map_from_level = (Rz(yaw), t); `order` breaks ties of the score.
-struct Hypothesis {
-  double yaw = 0.0;
-  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+// The map's floor and roof: the lowest and highest heights (0.1 m bins of voxel means) with at least a
+// tenth as many horizontal-surface voxels as the most common height.
+std::pair<double, double> FloorAndRoof(const VgicpTargetMap& map, double horizontal_normal_z) {
+  constexpr double kBin = 0.1;
+  double lo = INFINITY, hi = -INFINITY;
+  for (std::size_t v = 0; v < map.num_voxels(); ++v) {
+    if (std::abs(map.normal(static_cast<int>(v)).z()) < horizontal_normal_z) continue;
+    lo = std::min(lo, map.mean(static_cast<int>(v)).z());
+    hi = std::max(hi, map.mean(static_cast<int>(v)).z());
+  }
+  MAVIS_CHECK_INPUT(std::isfinite(lo), "relocalizer: the map has no horizontal surface (floor) in its {} voxels",
+                    map.num_voxels());
+  std::vector<int> count(static_cast<std::size_t>((hi - lo) / kBin) + 1, 0);
+  for (std::size_t v = 0; v < map.num_voxels(); ++v) {
+    if (std::abs(map.normal(static_cast<int>(v)).z()) < horizontal_normal_z) continue;
+    ++count[static_cast<std::size_t>((map.mean(static_cast<int>(v)).z() - lo) / kBin)];
+  }
+  const int most = *std::max_element(count.begin(), count.end());
+  std::size_t first = 0, last = count.size() - 1;
+  while (10 * count[first] < most) ++first;
+  while (10 * count[last] < most) --last;
+  return {lo + (first + 0.5) * kBin, lo + (last + 0.5) * kBin};
+}
+
+// A cell of the search at one level of the pyramid: translations i .. i + 2^level - 1 (x cells),
+// j .. j + 2^level - 1 (y cells), yaw step a; `score` is the sum of the level's max-grid over the
+// projected scan points (an upper bound of every pose the cell covers at level 0).
+struct Candidate {
   int score = 0;
-  int votes = 0;  // the peak it came from
-  std::uint64_t order = 0;
+  int level = 0;
+  int a = 0, i = 0, j = 0;
 };
 
-bool Better(const Hypothesis& a, const Hypothesis& b) { return a.score != b.score ? a.score > b.score : a.order < b.order; }
-
-// The best hypotheses seen, at most one within distinct_distance and distinct_deg of another.
+// The best leaves found, at most one within distinct_distance and distinct_deg of another, best first;
+// ties are broken by (yaw step, y cell, x cell), so the set does not depend on the search order.
 class Pool {
  public:
-  Pool(std::size_t capacity, const RelocalizerOptions& o)
-      : capacity_(capacity), distance_(o.distinct_distance), angle_(o.distinct_deg * M_PI / 180.0) {}
+  Pool(std::size_t capacity, double distinct_cells, double distinct_steps, int yaw_steps)
+      : capacity_(capacity), distinct_cells_(distinct_cells), distinct_steps_(distinct_steps), yaw_steps_(yaw_steps) {}
 
-  bool Same(const Hypothesis& a, const Hypothesis& b) const {
-    return (a.t - b.t).norm() < distance_ && std::abs(WrapAngle(a.yaw - b.yaw)) < angle_;
+  static bool Better(const Candidate& x, const Candidate& y) {
+    if (x.score != y.score) return x.score > y.score;
+    if (x.a != y.a) return x.a < y.a;
+    return x.j != y.j ? x.j < y.j : x.i < y.i;
   }
-  void Insert(const Hypothesis& h) {
-    if (items_.size() == capacity_ && !Better(h, items_.back())) return;
-    for (const Hypothesis& other : items_) {
-      if (Same(other, h) && !Better(h, other)) return;
+  bool Same(const Candidate& x, const Candidate& y) const {
+    const int da = std::abs(x.a - y.a);
+    return std::hypot(x.i - y.i, x.j - y.j) < distinct_cells_ && std::min(da, yaw_steps_ - da) < distinct_steps_;
+  }
+  // A leaf must score above this to enter (min_score - 1 until the pool is full).
+  int Threshold(int floor) const { return items_.size() == capacity_ ? std::max(floor, items_.back().score) : floor; }
+  void Insert(const Candidate& c) {
+    if (items_.size() == capacity_ && !Better(c, items_.back())) return;
+    for (const Candidate& other : items_) {
+      if (Same(other, c) && !Better(c, other)) return;
     }
-    std::erase_if(items_, [&](const Hypothesis& other) { return Same(other, h); });
-    items_.insert(std::upper_bound(items_.begin(), items_.end(), h, Better), h);
+    std::erase_if(items_, [&](const Candidate& other) { return Same(other, c); });
+    items_.insert(std::upper_bound(items_.begin(), items_.end(), c, Better), c);
     if (items_.size() > capacity_) items_.pop_back();
   }
-  const std::vector<Hypothesis>& items() const { return items_; }
+  const std::vector<Candidate>& items() const { return items_; }
 
  private:
   std::size_t capacity_;
-  double distance_, angle_;
-  std::vector<Hypothesis> items_;  // best first
+  double distinct_cells_, distinct_steps_;
+  int yaw_steps_;
+  std::vector<Candidate> items_;
 };
-
-// Feature matches grouped by scan keypoint: keypoint k's candidates are [start[k], start[k + 1]).
-// Headings: the unit horizontal direction of a normal, NaN where the normal is too steep to fix yaw.
-struct Matches {
-  std::vector<Eigen::Vector3d> scan;     // per keypoint, levelled
-  std::vector<Eigen::Vector2d> scan_heading;
-  std::vector<int> start;
-  std::vector<Eigen::Vector3d> map;      // per match
-  std::vector<Eigen::Vector2d> map_heading;
-};
-
-Eigen::Vector2d Heading(const Eigen::Vector3f& normal, double max_z) {
-  if (std::abs(normal.z()) > max_z) return Eigen::Vector2d::Constant(NAN);
-  return normal.head<2>().cast<double>().normalized();
-}
-
-// Keypoints agreeing with (yaw, t): each counts once, with its candidate nearest to where it lands.
-template <typename Fn>
-int ForEachInlier(const Matches& m, double yaw, const Eigen::Vector3d& t, double distance, Fn&& fn) {
-  const Eigen::Matrix3d r = Yaw(yaw);
-  const double d2 = distance * distance;
-  int count = 0;
-  for (std::size_t k = 0; k + 1 < m.start.size(); ++k) {
-    const Eigen::Vector3d q = r * m.scan[k] + t;
-    int best = -1;
-    double best_d2 = d2;
-    for (int j = m.start[k]; j < m.start[k + 1]; ++j) {
-      const double e = (q - m.map[j]).squaredNorm();
-      if (e < best_d2) best_d2 = e, best = j;
-    }
-    if (best >= 0) {
-      ++count;
-      fn(k, best);
-    }
-  }
-  return count;
-}
-
-// Least-squares yaw and translation from the hypothesis' inliers (2-D Kabsch in x, y; mean in z),
-// repeated while the inliers change; the score becomes the inlier count.
-Hypothesis RefineHypothesis(const Matches& m, Hypothesis h, double distance) {
-  h.score = ForEachInlier(m, h.yaw, h.t, distance, [](std::size_t, int) {});
-  for (int round = 0; round < 5; ++round) {
-    std::vector<std::pair<int, int>> pairs;
-    ForEachInlier(m, h.yaw, h.t, distance, [&](std::size_t k, int j) { pairs.emplace_back(static_cast<int>(k), j); });
-    if (pairs.size() < 3) break;
-    Eigen::Vector3d cs = Eigen::Vector3d::Zero(), cm = Eigen::Vector3d::Zero();
-    for (const auto& [k, j] : pairs) cs += m.scan[k], cm += m.map[j];
-    cs /= static_cast<double>(pairs.size());
-    cm /= static_cast<double>(pairs.size());
-    double sin_sum = 0.0, cos_sum = 0.0;
-    for (const auto& [k, j] : pairs) {
-      const Eigen::Vector3d a = m.scan[k] - cs, b = m.map[j] - cm;
-      sin_sum += a.x() * b.y() - a.y() * b.x();
-      cos_sum += a.x() * b.x() + a.y() * b.y();
-    }
-    Hypothesis next = h;
-    next.yaw = std::atan2(sin_sum, cos_sum);
-    next.t = cm - Yaw(next.yaw) * cs;
-    next.score = ForEachInlier(m, next.yaw, next.t, distance, [](std::size_t, int) {});
-    if (next.score < h.score) break;
-    const bool moved = (next.t - h.t).norm() > 1e-4 || std::abs(WrapAngle(next.yaw - h.yaw)) > 1e-6;
-    h = next;
-    if (!moved) break;
-  }
-  return h;
-}
-
-// Exhaustive consensus over yaw (options' header comment): per yaw step its best cells, then the
-// best distinct peaks over all steps, each refined by least squares. Votes are confined to the map's
-// bounds `lo`..`hi` (the sensor is inside the map).
-std::vector<Hypothesis> Vote(const Matches& m, const RelocalizerOptions& o, const Eigen::Vector3d& lo,
-                             const Eigen::Vector3d& hi) {
-  const double cell = o.vote_cell;
-  const Eigen::Vector3i dims = ((hi - lo) / cell).array().ceil().cast<int>() + 1;
-  const std::size_t cells = static_cast<std::size_t>(dims.x()) * dims.y() * dims.z();
-  const int steps = static_cast<int>(std::lround(360.0 / o.yaw_step_deg));
-  const double min_cos = std::cos(o.normal_yaw_tolerance_deg * M_PI / 180.0);
-  const std::size_t per_step = static_cast<std::size_t>(o.candidates);
-  std::vector<std::vector<Hypothesis>> peaks(steps);
-  ParallelFor(static_cast<std::size_t>(steps), [&](std::size_t begin, std::size_t end) {
-    std::vector<std::int32_t> count(cells, 0), voter(cells, -1);
-    std::vector<std::uint32_t> touched;
-    for (std::size_t a = begin; a < end; ++a) {
-      const double yaw = WrapAngle(static_cast<double>(a) * 2 * M_PI / steps);
-      const Eigen::Matrix3d r = Yaw(yaw);
-      const Eigen::Matrix2d r2 = r.topLeftCorner<2, 2>();
-      for (std::size_t k = 0; k + 1 < m.start.size(); ++k) {
-        if (std::isnan(m.scan_heading[k].x())) continue;
-        const Eigen::Vector2d heading = r2 * m.scan_heading[k];
-        const Eigen::Vector3d rs = r * m.scan[k];
-        for (int j = m.start[k]; j < m.start[k + 1]; ++j) {
-          if (!(heading.dot(m.map_heading[j]) >= min_cos)) continue;  // NaN heading: false
-          const Eigen::Vector3d u = (m.map[j] - rs - lo) / cell - Eigen::Vector3d::Constant(0.5);
-          const Eigen::Vector3i base = u.array().floor().cast<int>();
-          for (int c = 0; c < 8; ++c) {
-            const Eigen::Vector3i v = base + Eigen::Vector3i(c & 1, (c >> 1) & 1, c >> 2);
-            if ((v.array() < 0).any() || (v.array() >= dims.array()).any()) continue;
-            const std::size_t id = (static_cast<std::size_t>(v.z()) * dims.y() + v.y()) * dims.x() + v.x();
-            if (voter[id] == static_cast<std::int32_t>(k)) continue;
-            voter[id] = static_cast<std::int32_t>(k);
-            if (count[id]++ == 0) touched.push_back(static_cast<std::uint32_t>(id));
-          }
-        }
-      }
-      std::vector<Hypothesis>& best = peaks[a];
-      for (const std::uint32_t id : touched) {
-        Hypothesis h;
-        h.score = h.votes = count[id];
-        h.order = a * cells + id;
-        if (h.score < 3 || (best.size() == per_step && !Better(h, best.back()))) continue;
-        const Eigen::Vector3i v(static_cast<int>(id % dims.x()), static_cast<int>(id / dims.x() % dims.y()),
-                                static_cast<int>(id / dims.x() / dims.y()));
-        h.yaw = yaw;
-        h.t = lo + v.cast<double>() * cell + Eigen::Vector3d::Constant(cell);  // the 2 x 2 x 2 block's centre
-        best.insert(std::upper_bound(best.begin(), best.end(), h, Better), h);
-        if (best.size() > per_step) best.pop_back();
-      }
-      for (const std::uint32_t id : touched) count[id] = 0, voter[id] = -1;
-      touched.clear();
-    }
-  }, 8);
-  std::vector<Hypothesis> all;
-  for (const std::vector<Hypothesis>& p : peaks) all.insert(all.end(), p.begin(), p.end());
-  std::sort(all.begin(), all.end(), Better);
-  Pool pool(2 * static_cast<std::size_t>(o.candidates), o);
-  for (const Hypothesis& h : all) pool.Insert(h);
-  Pool refined(static_cast<std::size_t>(o.candidates), o);
-  for (const Hypothesis& h : pool.items()) {
-    Hypothesis r = RefineHypothesis(m, h, o.inlier_distance);
-    r.order = h.order;
-    refined.Insert(r);
-  }
-  return refined.items();
-}
-
-using Clock = std::chrono::steady_clock;
 
 }  // namespace
 
@@ -360,39 +156,33 @@ void RelocalizerOptions::Check() const {
   const auto positive = [](double v, const char* name) {
     MAVIS_CHECK_INPUT(v > 0 && std::isfinite(v), "relocalizer options: {} must be > 0, got {}", name, v);
   };
-  positive(feature_voxel, "feature_voxel");
-  positive(normal_radius, "normal_radius");
-  positive(feature_radius, "feature_radius");
-  MAVIS_CHECK_INPUT(feature_search_epsilon >= 0 && std::isfinite(feature_search_epsilon),
-                    "relocalizer options: feature_search_epsilon must be >= 0, got {}", feature_search_epsilon);
-  MAVIS_CHECK_INPUT(normal_radius >= feature_voxel,
-                    "relocalizer options: normal_radius {} m must be >= feature_voxel {} m (a normal needs neighbours)",
-                    normal_radius, feature_voxel);
-  MAVIS_CHECK_INPUT(feature_radius > normal_radius,
-                    "relocalizer options: feature_radius {} m must be > normal_radius {} m", feature_radius, normal_radius);
-  MAVIS_CHECK_INPUT(max_planar_share > 0 && max_planar_share <= 1,
-                    "relocalizer options: max_planar_share must be in (0, 1], got {}", max_planar_share);
-  MAVIS_CHECK_INPUT(max_scan_features >= 3, "relocalizer options: max_scan_features must be >= 3, got {}", max_scan_features);
-  MAVIS_CHECK_INPUT(feature_neighbors >= 1 && feature_neighbors <= 1000,
-                    "relocalizer options: feature_neighbors must be in [1, 1000], got {}", feature_neighbors);
-  MAVIS_CHECK_INPUT(max_normal_z_difference >= 0 && max_normal_z_difference <= 2,
-                    "relocalizer options: max_normal_z_difference must be in [0, 2], got {}", max_normal_z_difference);
-  MAVIS_CHECK_INPUT(yaw_step_deg >= 0.1 && yaw_step_deg <= 30, "relocalizer options: yaw_step_deg must be in [0.1, 30], got {}",
-                    yaw_step_deg);
-  MAVIS_CHECK_INPUT(normal_yaw_tolerance_deg > 0 && normal_yaw_tolerance_deg <= 180,
-                    "relocalizer options: normal_yaw_tolerance_deg must be in (0, 180], got {}", normal_yaw_tolerance_deg);
-  MAVIS_CHECK_INPUT(max_vote_normal_z >= 0 && max_vote_normal_z < 1,
-                    "relocalizer options: max_vote_normal_z must be in [0, 1), got {}", max_vote_normal_z);
-  MAVIS_CHECK_INPUT(vote_cell >= 0.05, "relocalizer options: vote_cell must be >= 0.05 m, got {}", vote_cell);
-  positive(inlier_distance, "inlier_distance");
-  MAVIS_CHECK_INPUT(candidates >= 1 && candidates <= 256, "relocalizer options: candidates must be in [1, 256], got {}",
-                    candidates);
-  MAVIS_CHECK_INPUT(hypotheses >= 1 && hypotheses <= candidates,
-                    "relocalizer options: hypotheses must be in [1, candidates = {}], got {}", candidates, hypotheses);
-  positive(coarse_fitness_distance, "coarse_fitness_distance");
+  MAVIS_CHECK_INPUT(grid_resolution >= 0.02 && grid_resolution <= 2,
+                    "relocalizer options: grid_resolution must be in [0.02, 2] m, got {}", grid_resolution);
+  positive(grid_sigma, "grid_sigma");
+  MAVIS_CHECK_INPUT(grid_sigma <= 5 * grid_resolution,
+                    "relocalizer options: grid_sigma {} m must be <= 5 grid_resolution ({} m)", grid_sigma,
+                    5 * grid_resolution);
+  MAVIS_CHECK_INPUT(std::isfinite(structure_min_height) && std::isfinite(structure_max_height) &&
+                        structure_min_height < structure_max_height,
+                    "relocalizer options: structure_min_height {} m must be below structure_max_height {} m",
+                    structure_min_height, structure_max_height);
+  MAVIS_CHECK_INPUT(horizontal_normal_z > 0 && horizontal_normal_z <= 1,
+                    "relocalizer options: horizontal_normal_z must be in (0, 1], got {}", horizontal_normal_z);
+  MAVIS_CHECK_INPUT(min_structure_points >= 1, "relocalizer options: min_structure_points must be >= 1, got {}",
+                    min_structure_points);
+  MAVIS_CHECK_INPUT(levels >= 1 && levels <= 12, "relocalizer options: levels must be in [1, 12], got {}", levels);
+  MAVIS_CHECK_INPUT(std::isfinite(scan_min_z) && std::isfinite(scan_max_z) && scan_min_z < scan_max_z,
+                    "relocalizer options: scan_min_z {} m must be below scan_max_z {} m", scan_min_z, scan_max_z);
+  MAVIS_CHECK_INPUT(max_range > grid_resolution && max_range <= 500,
+                    "relocalizer options: max_range must be in (grid_resolution, 500] m, got {}", max_range);
+  MAVIS_CHECK_INPUT(max_match_points >= 10, "relocalizer options: max_match_points must be >= 10, got {}", max_match_points);
+  MAVIS_CHECK_INPUT(min_score > 0 && min_score < 1, "relocalizer options: min_score must be in (0, 1), got {}", min_score);
+  MAVIS_CHECK_INPUT(hypotheses >= 1 && hypotheses <= 64, "relocalizer options: hypotheses must be in [1, 64], got {}",
+                    hypotheses);
   positive(distinct_distance, "distinct_distance");
   MAVIS_CHECK_INPUT(distinct_deg > 0 && distinct_deg <= 180, "relocalizer options: distinct_deg must be in (0, 180], got {}",
                     distinct_deg);
+  positive(z_step, "z_step");
   vgicp.Check();
   positive(scan_voxel, "scan_voxel");
   positive(fitness_distance, "fitness_distance");
@@ -400,45 +190,140 @@ void RelocalizerOptions::Check() const {
                     min_fitness);
   MAVIS_CHECK_INPUT(min_fitness_margin >= 0 && min_fitness_margin <= 1,
                     "relocalizer options: min_fitness_margin must be in [0, 1], got {}", min_fitness_margin);
+  MAVIS_CHECK_INPUT(min_misfit_ratio >= 1 && std::isfinite(min_misfit_ratio),
+                    "relocalizer options: min_misfit_ratio must be >= 1, got {}", min_misfit_ratio);
 }
 
 struct Relocalizer::Index {
+  Index(const RelocalizerOptions& o, VgicpTargetMap map) : options(o), vgicp(std::move(map)) {}
   RelocalizerOptions options;
   VgicpTargetMap vgicp;
-  Keypoints keypoints;
-  Eigen::Vector3d lo, hi;  // bounds of the thinned map
-  pcl::KdTreeFLANN<pcl::FPFHSignature33> tree;
+  double floor_z = 0.0, roof_z = 0.0;
+  Eigen::Vector2d origin = Eigen::Vector2d::Zero();  // world x, y of the grid's corner (cell (0, 0) spans origin .. origin + resolution)
+  int width = 0, height = 0;  // cells of the search window (the map's x, y bounds)
+  int pad = 0;              // cells of zero margin around it in every max-grid (max_range + the largest window)
+  int stride = 0;           // width + 2 pad
+  std::size_t structure_cells = 0;
+  std::vector<std::vector<std::uint8_t>> grids;  // level h: max of the likelihood over 2^h x 2^h cells, padded
+
+  // Sum of level `h`'s grid over the scan offsets at translation cell (i, j).
+  int Score(int h, const std::int32_t* offsets, std::size_t n, int i, int j) const {
+    const std::uint8_t* g = grids[h].data() + static_cast<std::ptrdiff_t>(j + pad) * stride + (i + pad);
+    int sum = 0;
+    for (std::size_t k = 0; k < n; ++k) sum += g[offsets[k]];
+    return sum;
+  }
 };
 
 Relocalizer::Relocalizer(const std::vector<Eigen::Vector3f>& map_points, const RelocalizerOptions& options) {
   options.Check();
-  const std::vector<Eigen::Vector3f> thinned = VoxelCentroids(map_points, options.feature_voxel);
-  MAVIS_CHECK_INPUT(thinned.size() >= 100, "relocalizer: the map has {} voxels of {} m (of {} points), too few to index",
-                    thinned.size(), options.feature_voxel, map_points.size());
-  const int steps = static_cast<int>(std::ceil(options.feature_radius / options.feature_voxel));
-  Keypoints keypoints = FindKeypoints(thinned, options, [&](const Cloud& cloud, Normals& normals) {
-    OrientTowardsFreeSpace(cloud, normals, options.feature_voxel, steps);
-  });
-  MAVIS_CHECK_INPUT(keypoints.points.size() >= 10,
-                    "relocalizer: the map has {} keypoints (non-planar FPFH), too few to relocalise in",
-                    keypoints.points.size());
-  Eigen::Vector3f lo = thinned.front(), hi = thinned.front();
-  for (const Eigen::Vector3f& p : thinned) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
-  index_ = std::unique_ptr<Index>(new Index{options, VgicpTargetMap(map_points, options.vgicp), std::move(keypoints),
-                                            lo.cast<double>(), hi.cast<double>(), {}});
-  index_->tree.setEpsilon(static_cast<float>(options.feature_search_epsilon));
-  index_->tree.setInputCloud(index_->keypoints.features);
+  auto index = std::make_unique<Index>(options, VgicpTargetMap(map_points, options.vgicp));
+  Index& x = *index;
+  MAVIS_CHECK_INPUT(x.vgicp.num_voxels() >= 100, "relocalizer: the map has {} voxels of {} m (of {} points), too few to index",
+                    x.vgicp.num_voxels(), options.vgicp.voxel_size, map_points.size());
+  std::tie(x.floor_z, x.roof_z) = FloorAndRoof(x.vgicp, options.horizontal_normal_z);
+
+  // The search window: the map's x, y bounds.
+  Eigen::Vector2f lo = Eigen::Vector2f::Constant(INFINITY), hi = -lo;
+  for (const Eigen::Vector3f& p : map_points) {
+    if (!p.allFinite()) continue;
+    lo = lo.cwiseMin(p.head<2>());
+    hi = hi.cwiseMax(p.head<2>());
+  }
+  const double r = options.grid_resolution;
+  x.origin = lo.cast<double>();
+  x.width = static_cast<int>(std::floor((hi.x() - lo.x()) / r)) + 1;
+  x.height = static_cast<int>(std::floor((hi.y() - lo.y()) / r)) + 1;
+  MAVIS_CHECK_INPUT(static_cast<double>(x.width) * x.height <= 1e8,
+                    "relocalizer: the map spans {} x {} cells of {} m, too many (raise grid_resolution)", x.width,
+                    x.height, r);
+
+  // Structure cells: map points in the height band whose voxel is not a horizontal surface.
+  std::vector<int> count(static_cast<std::size_t>(x.width) * x.height, 0);
+  const double z_lo = x.floor_z + options.structure_min_height, z_hi = x.floor_z + options.structure_max_height;
+  const double inv_voxel = 1.0 / options.vgicp.voxel_size;
+  ParallelFor(map_points.size(), [&](std::size_t begin, std::size_t end) {
+    for (std::size_t k = begin; k < end; ++k) {
+      const Eigen::Vector3f& p = map_points[k];
+      if (!p.allFinite() || p.z() < z_lo || p.z() > z_hi) continue;
+      const int v = x.vgicp.Find(IndexOf(p, inv_voxel));
+      if (v >= 0 && std::abs(x.vgicp.normal(v).z()) >= options.horizontal_normal_z) continue;
+      const int i = std::clamp(static_cast<int>((p.x() - x.origin.x()) / r), 0, x.width - 1);
+      const int j = std::clamp(static_cast<int>((p.y() - x.origin.y()) / r), 0, x.height - 1);
+      std::atomic_ref<int>(count[static_cast<std::size_t>(j) * x.width + i]).fetch_add(1, std::memory_order_relaxed);
+    }
+  }, 4096);
+
+  // Level 0: the likelihood exp(-d² / 2σ²) of the nearest structure cell, 0..255, in a zero margin.
+  const int top = options.levels - 1;
+  x.pad = static_cast<int>(std::ceil(options.max_range / r)) + 2 + (1 << top);
+  x.stride = x.width + 2 * x.pad;
+  const int rows = x.height + 2 * x.pad;
+  const std::size_t cells = static_cast<std::size_t>(x.stride) * rows;
+  std::vector<std::uint8_t> level0(cells, 0);
+  const int reach = static_cast<int>(std::ceil(3 * options.grid_sigma / r));
+  std::vector<std::uint8_t> kernel((2 * reach + 1) * (2 * reach + 1));
+  for (int dy = -reach; dy <= reach; ++dy) {
+    for (int dx = -reach; dx <= reach; ++dx) {
+      const double d2 = (dx * dx + dy * dy) * r * r;
+      kernel[(dy + reach) * (2 * reach + 1) + dx + reach] =
+          static_cast<std::uint8_t>(std::lround(255.0 * std::exp(-d2 / (2 * options.grid_sigma * options.grid_sigma))));
+    }
+  }
+  for (int j = 0; j < x.height; ++j) {
+    for (int i = 0; i < x.width; ++i) {
+      if (count[static_cast<std::size_t>(j) * x.width + i] < options.min_structure_points) continue;
+      ++x.structure_cells;
+      for (int dy = -reach; dy <= reach; ++dy) {
+        std::uint8_t* row = level0.data() + static_cast<std::size_t>(j + dy + x.pad) * x.stride + (i + x.pad);
+        for (int dx = -reach; dx <= reach; ++dx) {
+          row[dx] = std::max(row[dx], kernel[(dy + reach) * (2 * reach + 1) + dx + reach]);
+        }
+      }
+    }
+  }
+  MAVIS_CHECK_INPUT(x.structure_cells >= 10,
+                    "relocalizer: the map has {} structure cells (non-horizontal surfaces {} .. {} m above its floor at "
+                    "{:.2f} m), too few to relocalise in",
+                    x.structure_cells, options.structure_min_height, options.structure_max_height, x.floor_z);
+  // Level h: the max of level h-1 over the 2 x 2 block of its cells 2^(h-1) apart.
+  x.grids.push_back(std::move(level0));
+  for (int h = 1; h <= top; ++h) {
+    const std::vector<std::uint8_t>& below = x.grids.back();
+    std::vector<std::uint8_t> grid(cells, 0);
+    const int s = 1 << (h - 1);
+    ParallelFor(static_cast<std::size_t>(rows), [&](std::size_t begin, std::size_t end) {
+      for (std::size_t y = begin; y < end; ++y) {
+        const bool up = static_cast<int>(y) + s < rows;
+        for (int c = 0; c < x.stride; ++c) {
+          const std::size_t id = y * x.stride + c;
+          std::uint8_t m = below[id];
+          if (c + s < x.stride) m = std::max(m, below[id + s]);
+          if (up) {
+            m = std::max(m, below[id + static_cast<std::size_t>(s) * x.stride]);
+            if (c + s < x.stride) m = std::max(m, below[id + static_cast<std::size_t>(s) * x.stride + s]);
+          }
+          grid[id] = m;
+        }
+      }
+    }, 16);
+    x.grids.push_back(std::move(grid));
+  }
+  index_ = std::move(index);
 }
 
 Relocalizer::~Relocalizer() = default;
 
 const RelocalizerOptions& Relocalizer::options() const { return index_->options; }
-std::size_t Relocalizer::num_map_keypoints() const { return index_->keypoints.points.size(); }
+std::size_t Relocalizer::num_structure_cells() const { return index_->structure_cells; }
+double Relocalizer::floor_z() const { return index_->floor_z; }
+double Relocalizer::roof_z() const { return index_->roof_z; }
 
 RelocalizationResult Relocalizer::Relocalize(const std::vector<Eigen::Vector3f>& scan_points,
                                              const Eigen::Vector3d& gravity_in_scan) const {
   const auto start = Clock::now();
-  const RelocalizerOptions& o = index_->options;
+  const Index& x = *index_;
+  const RelocalizerOptions& o = x.options;
   MAVIS_CHECK_INPUT(gravity_in_scan.allFinite() && gravity_in_scan.norm() > 1e-9,
                     "relocalize: gravity ({}, {}, {}) must be finite and non-zero", gravity_in_scan.x(),
                     gravity_in_scan.y(), gravity_in_scan.z());
@@ -447,76 +332,154 @@ RelocalizationResult Relocalizer::Relocalize(const std::vector<Eigen::Vector3f>&
   RelocalizationResult result;
   const auto finish = [&](std::string reason) {
     result.reason = std::move(reason);
-    result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    result.seconds = Since(start);
     return result;
   };
 
   // Levelled frame: the sensor at the origin, z against gravity; only yaw and translation remain.
   const Eigen::Quaterniond level_from_scan = Eigen::Quaterniond::FromTwoVectors(-gravity_in_scan, Eigen::Vector3d::UnitZ());
   const Eigen::Matrix3f level = level_from_scan.toRotationMatrix().cast<float>();
-  std::vector<Eigen::Vector3f> levelled = VoxelCentroids(scan_points, o.feature_voxel);
-  for (Eigen::Vector3f& p : levelled) p = level * p;
-  const Keypoints scan = FindKeypoints(levelled, o, [](const Cloud&, Normals&) {});
 
-  // Matches: the k nearest map descriptors of every (strided) scan keypoint, with levelled normals
-  // of about the same tilt.
-  const std::size_t stride = std::max<std::size_t>(1, (scan.points.size() + o.max_scan_features - 1) / o.max_scan_features);
-  std::vector<std::size_t> used;
-  for (std::size_t i = 0; i < scan.points.size(); i += stride) used.push_back(i);
-  result.keypoints = static_cast<int>(used.size());
-  if (used.size() < 3) return finish(fmt::format("only {} scan keypoints (non-planar FPFH)", used.size()));
-  const Keypoints& map = index_->keypoints;
-  const int k = std::min<int>(o.feature_neighbors, static_cast<int>(map.points.size()));
-  std::vector<std::vector<int>> candidates(used.size());
-  ParallelFor(used.size(), [&](std::size_t begin, std::size_t end) {
-    std::vector<int> ids(k);
-    std::vector<float> distances(k);
-    for (std::size_t u = begin; u < end; ++u) {
-      const std::size_t i = used[u];
-      const int found = index_->tree.nearestKSearch((*scan.features)[i], k, ids, distances);
-      for (int c = 0; c < found; ++c) {
-        if (std::abs(scan.normals[i].z() - map.normals[ids[c]].z()) <= o.max_normal_z_difference) candidates[u].push_back(ids[c]);
+  // The projected scan: levelled points in the height band and range, one centroid per grid cell.
+  const double r = o.grid_resolution;
+  std::vector<Eigen::Vector2d> projected;
+  {
+    std::vector<Eigen::Vector3f> band;
+    for (const Eigen::Vector3f& p : scan_points) {
+      if (!p.allFinite()) continue;
+      const Eigen::Vector3f q = level * p;
+      if (q.z() < o.scan_min_z || q.z() > o.scan_max_z || q.head<2>().norm() > o.max_range) continue;
+      band.emplace_back(q.x(), q.y(), 0.0f);
+    }
+    const std::vector<Eigen::Vector3f> cells = VoxelCentroids(band, r);
+    const std::size_t stride = (cells.size() + o.max_match_points - 1) / o.max_match_points;
+    for (std::size_t k = 0; k < cells.size(); k += std::max<std::size_t>(stride, 1)) projected.emplace_back(cells[k].x(), cells[k].y());
+  }
+  result.scan_points = static_cast<int>(projected.size());
+  if (projected.size() < 10) {
+    return finish(fmt::format("only {} scan points between {} and {} m of the sensor's height", projected.size(),
+                              o.scan_min_z, o.scan_max_z));
+  }
+  double range = r;
+  for (const Eigen::Vector2d& p : projected) range = std::max(range, p.norm());
+
+  // Yaw steps: the farthest point moves at most one cell between two (Hess et al. 2016, eq. 7).
+  const int steps = static_cast<int>(std::ceil(2 * M_PI / std::acos(1.0 - r * r / (2 * range * range))));
+  result.yaw_steps = steps;
+  const std::size_t n = projected.size();
+  std::vector<std::int32_t> offsets(static_cast<std::size_t>(steps) * n);
+  ParallelFor(static_cast<std::size_t>(steps), [&](std::size_t begin, std::size_t end) {
+    for (std::size_t a = begin; a < end; ++a) {
+      const double yaw = 2 * M_PI * static_cast<double>(a) / steps, c = std::cos(yaw), s = std::sin(yaw);
+      std::int32_t* out = offsets.data() + a * n;
+      for (std::size_t k = 0; k < n; ++k) {
+        const Eigen::Vector2d& p = projected[k];
+        const long dx = std::lround((c * p.x() - s * p.y()) / r), dy = std::lround((s * p.x() + c * p.y()) / r);
+        out[k] = static_cast<std::int32_t>(dy * x.stride + dx);
       }
     }
   }, 16);
-  Matches matches;
-  for (std::size_t u = 0; u < used.size(); ++u) {
-    if (candidates[u].empty()) continue;
-    matches.scan.push_back(scan.points[used[u]].cast<double>());
-    matches.scan_heading.push_back(Heading(scan.normals[used[u]], o.max_vote_normal_z));
-    matches.start.push_back(static_cast<int>(matches.map.size()));
-    for (const int id : candidates[u]) {
-      matches.map.push_back(map.points[id].cast<double>());
-      matches.map_heading.push_back(Heading(map.normals[id], o.max_vote_normal_z));
+
+  // Roots: every yaw step and every cell of the top level.
+  const int top = o.levels - 1, root = 1 << top;
+  const int nx = (x.width + root - 1) / root, ny = (x.height + root - 1) / root;
+  const int floor_score = static_cast<int>(std::ceil(o.min_score * 255.0 * static_cast<double>(n))) - 1;
+  std::vector<Candidate> roots(static_cast<std::size_t>(steps) * nx * ny);
+  ParallelFor(static_cast<std::size_t>(steps), [&](std::size_t begin, std::size_t end) {
+    for (std::size_t a = begin; a < end; ++a) {
+      for (int v = 0; v < ny; ++v) {
+        for (int u = 0; u < nx; ++u) {
+          Candidate& c = roots[(a * ny + v) * nx + u];
+          c = {x.Score(top, offsets.data() + a * n, n, u * root, v * root), top, static_cast<int>(a), u * root, v * root};
+        }
+      }
+    }
+  }, 8);
+  std::int64_t nodes = static_cast<std::int64_t>(roots.size());
+  std::erase_if(roots, [&](const Candidate& c) { return c.score <= floor_score; });
+  std::sort(roots.begin(), roots.end(), Pool::Better);
+
+  // Depth-first branch and bound below each root, best child first, pruning every cell whose bound does
+  // not beat the pool's worst entry (or min_score). Roots go in batches of fixed sizes (1, 2, 4, ... 64)
+  // searched in parallel, each with its own pool against the pool of all earlier batches: the result
+  // does not depend on the thread count.
+  const double distinct_cells = o.distinct_distance / r, distinct_steps = o.distinct_deg / 360.0 * steps;
+  const auto make_pool = [&] { return Pool(static_cast<std::size_t>(o.hypotheses), distinct_cells, distinct_steps, steps); };
+  Pool pool = make_pool();
+  const std::function<void(const Candidate&, Pool&, int, std::int64_t&)> search =
+      [&](const Candidate& c, Pool& local, int bound, std::int64_t& scored) {
+        if (c.level == 0) {
+          local.Insert(c);
+          return;
+        }
+        const int h = c.level - 1, s = 1 << h;
+        Candidate children[4];
+        int count = 0;
+        for (int dy = 0; dy < 2; ++dy) {
+          for (int dx = 0; dx < 2; ++dx) {
+            const int i = c.i + dx * s, j = c.j + dy * s;
+            if (i >= x.width || j >= x.height) continue;
+            children[count++] = {x.Score(h, offsets.data() + static_cast<std::size_t>(c.a) * n, n, i, j), h, c.a, i, j};
+          }
+        }
+        scored += count;
+        for (int k = 1; k < count; ++k) {  // insertion sort, best first
+          for (int m = k; m > 0 && Pool::Better(children[m], children[m - 1]); --m) std::swap(children[m], children[m - 1]);
+        }
+        for (int k = 0; k < count; ++k) {
+          if (children[k].score <= local.Threshold(bound)) break;
+          search(children[k], local, bound, scored);
+        }
+      };
+  for (std::size_t next = 0, batch = 1; next < roots.size(); next += batch, batch = std::min<std::size_t>(2 * batch, 64)) {
+    const int bound = pool.Threshold(floor_score);
+    if (roots[next].score <= bound) break;
+    const std::size_t size = std::min(batch, roots.size() - next);
+    std::vector<Pool> pools(size, make_pool());
+    std::vector<std::int64_t> scored(size, 0);
+    ParallelFor(size, [&](std::size_t begin, std::size_t end) {
+      for (std::size_t b = begin; b < end; ++b) {
+        if (roots[next + b].score > bound) search(roots[next + b], pools[b], bound, scored[b]);
+      }
+    }, 1);
+    for (std::size_t b = 0; b < size; ++b) {
+      for (const Candidate& c : pools[b].items()) pool.Insert(c);
+      nodes += scored[b];
     }
   }
-  matches.start.push_back(static_cast<int>(matches.map.size()));
-  result.matches = static_cast<int>(matches.map.size());
-  if (matches.scan.size() < 3) return finish(fmt::format("only {} scan keypoints have a match", matches.scan.size()));
+  result.nodes = nodes;
+  result.match_seconds = Since(start);
+  if (pool.items().empty()) return finish(fmt::format("no pose scores min_score {:.2f} in the 2-D match", o.min_score));
 
-  const std::vector<Hypothesis> hypotheses = Vote(matches, o, index_->lo, index_->hi);
-  if (hypotheses.empty()) return finish("no pose has 3 agreeing keypoints");
-
-  // The candidates ranked by a coarse fitness at their least-squares pose, the best refined by VGICP
-  // and scored by the fitness; the refined poses are compared again (two may end at the same pose).
+  // Each hypothesis: z from a 1-D search (the share of a subsample of the scan that fits, every z_step
+  // between the map's floor and roof), then VGICP and the fitness. The refined poses are compared again
+  // (two may end at the same pose).
   struct Refined {
     Rigid3d pose;
     double fitness;
-    const Hypothesis* from;
+    const Candidate* from;
   };
-  std::vector<Refined> coarse;
-  for (const Hypothesis& h : hypotheses) {
-    const Rigid3d guess(Eigen::Quaterniond(Yaw(h.yaw)) * level_from_scan, h.t);
-    coarse.push_back({guess, Fitness(index_->vgicp, vgicp_points, guess, o.coarse_fitness_distance), &h});
-  }
-  std::stable_sort(coarse.begin(), coarse.end(), [](const Refined& a, const Refined& b) { return a.fitness > b.fitness; });
-  if (coarse.size() > static_cast<std::size_t>(o.hypotheses)) coarse.resize(o.hypotheses);
+  const double to_score = 1.0 / (255.0 * static_cast<double>(n));
+  constexpr std::size_t kZSearchPoints = 1000;  // the fit peaks sharply at the right z (3-4 x its neighbours)
+  const std::size_t sample_stride = std::max<std::size_t>(1, vgicp_points.size() / kZSearchPoints);
+  const int z_steps = static_cast<int>(std::floor((x.roof_z - x.floor_z) / o.z_step)) + 1;
   std::vector<Refined> refined;
-  for (const Refined& c : coarse) {
-    const Hypothesis& h = *c.from;
-    const VgicpResult r = Register(index_->vgicp, vgicp_points, c.pose);
-    refined.push_back({r.target_from_source, Fitness(index_->vgicp, vgicp_points, r.target_from_source, o.fitness_distance),
-                       &h});
+  for (const Candidate& c : pool.items()) {
+    const Eigen::Quaterniond rotation = Eigen::Quaterniond(Yaw(2 * M_PI * c.a / steps)) * level_from_scan;
+    const Eigen::Vector2d xy = x.origin + (Eigen::Vector2d(c.i, c.j) + Eigen::Vector2d::Constant(0.5)) * r;
+    std::vector<std::size_t> fit(static_cast<std::size_t>(z_steps), 0);
+    ParallelFor(fit.size(), [&](std::size_t begin, std::size_t end) {
+      for (std::size_t k = begin; k < end; ++k) {
+        const Rigid3d guess(rotation, Eigen::Vector3d(xy.x(), xy.y(), x.floor_z + static_cast<double>(k) * o.z_step));
+        fit[k] = CountFit(x.vgicp, vgicp_points, 0, vgicp_points.size(), sample_stride, guess,
+                          std::max(o.fitness_distance, o.z_step));
+      }
+    }, 4);
+    const std::size_t best_z = static_cast<std::size_t>(std::max_element(fit.begin(), fit.end()) - fit.begin());
+    const Rigid3d guess(rotation, Eigen::Vector3d(xy.x(), xy.y(), x.floor_z + static_cast<double>(best_z) * o.z_step));
+    const VgicpResult registered = Register(x.vgicp, vgicp_points, guess);
+    refined.push_back({registered.target_from_source,
+                       Fitness(x.vgicp, vgicp_points, registered.target_from_source, o.fitness_distance), &c});
   }
   std::stable_sort(refined.begin(), refined.end(), [](const Refined& a, const Refined& b) { return a.fitness > b.fitness; });
   const Refined& best = refined.front();
@@ -530,14 +493,22 @@ RelocalizationResult Relocalizer::Relocalize(const std::vector<Eigen::Vector3f>&
   }
   result.map_from_scan = best.pose;
   result.fitness = best.fitness;
-  result.votes = best.from->votes;
-  result.inliers = best.from->score;
+  // 2-D scores: the best of the hypotheses that ended at the chosen pose (a side lobe of the right match
+  // may converge there too), and the best of the others.
+  for (const Refined& f : refined) {
+    const bool same = (f.pose.translation - best.pose.translation).norm() < o.distinct_distance &&
+                      RotationAngleDeg(f.pose.rotation, best.pose.rotation) < o.distinct_deg;
+    double& score = same ? result.match_score : result.second_match_score;
+    score = std::max(score, f.from->score * to_score);
+  }
   if (best.fitness < o.min_fitness) {
     return finish(fmt::format("fitness {:.3f} below min_fitness {:.3f}", best.fitness, o.min_fitness));
   }
-  if (best.fitness - result.second_fitness < o.min_fitness_margin) {
-    return finish(fmt::format("ambiguous: a distinct pose fits {:.3f} against the best {:.3f}", result.second_fitness,
-                              best.fitness));
+  if (best.fitness - result.second_fitness < o.min_fitness_margin ||
+      1.0 - result.second_fitness < o.min_misfit_ratio * (1.0 - best.fitness)) {
+    return finish(fmt::format("ambiguous: a distinct pose fits {:.4f} against the best {:.4f} (min_fitness_margin {}, "
+                              "min_misfit_ratio {})",
+                              result.second_fitness, best.fitness, o.min_fitness_margin, o.min_misfit_ratio));
   }
   result.accepted = true;
   return finish("accepted");
