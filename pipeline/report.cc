@@ -136,44 +136,71 @@ std::string TriageStrip(const fs::path& dir, const fs::path& report_dir, const s
   return out.empty() ? "" : "<p>Dropped frames:</p><div class=strip>" + out + "</div>\n";
 }
 
-// Refine's corrections (metrics "corrections"): how far the frames moved from their priors, as
-// two histograms (camera centres in mm, rotations in degrees) with the median and p95 marked.
-std::string CorrectionsSvg(const nlohmann::json& c) {
-  const double w = 360, h = 200, left = 40, bottom = 40, top = 30;
+// Histograms side by side, one panel each: bars of `counts` over [0, top] in `unit`, the title
+// with the count, median and p95.
+struct HistogramPanel {
+  std::string title, unit;
+  std::vector<int> counts;
+  double top = 0, median = 0, p95 = 0;
+  long long n = 0;
+};
+
+std::string HistogramsSvg(const std::vector<HistogramPanel>& panels, const std::string& what) {
+  const double w = 360, h = 210, left = 40, bottom = 40, top = 40;
   std::string svg = fmt::format(
       "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\" font-family=\"sans-serif\" "
       "font-size=\"11\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n",
-      2 * w, h);
-  const struct {
-    const char *title, *histogram, *median, *p95;
-    double scale;
-    const char* unit;
-  } panels[] = {{"camera centre moved", "histogram_m", "median_m", "p95_m", 1000.0, "mm"},
-                {"rotation changed", "histogram_deg", "median_deg", "p95_deg", 1.0, "deg"}};
-  for (int k = 0; k < 2; ++k) {
-    const auto& p = panels[k];
-    const nlohmann::json& hist = c.at(p.histogram);
-    const std::vector<int> counts = hist.at("counts").get<std::vector<int>>();
-    const double top_value = hist.at("max").get<double>() * p.scale;
-    const int most = std::max(1, *std::max_element(counts.begin(), counts.end()));
+      panels.size() * w, h);
+  for (std::size_t k = 0; k < panels.size(); ++k) {
+    const HistogramPanel& p = panels[k];
+    if (p.counts.empty()) continue;
+    const int most = std::max(1, *std::max_element(p.counts.begin(), p.counts.end()));
     const double x0 = k * w + left, plot_w = w - left - 20, plot_h = h - top - bottom;
-    const double bar = plot_w / counts.size();
-    svg += fmt::format("<text x=\"{}\" y=\"18\" font-weight=\"bold\">{} ({}), {} frames: median {:.3g}, p95 {:.3g}</text>\n",
-                       x0, p.title, p.unit, c.value("frames", 0), c.value(p.median, 0.0) * p.scale,
-                       c.value(p.p95, 0.0) * p.scale);
-    for (std::size_t b = 0; b < counts.size(); ++b) {
-      const double bh = plot_h * counts[b] / most;
+    const double bar = plot_w / p.counts.size();
+    svg += fmt::format("<text x=\"{0}\" y=\"14\" font-weight=\"bold\">{1} ({2})</text>"
+                       "<text x=\"{0}\" y=\"28\">{3} {4}: median {5:.3g}, p95 {6:.3g} {2}</text>\n",
+                       x0, EscapeMarkup(p.title), EscapeMarkup(p.unit), p.n, EscapeMarkup(what), p.median, p.p95);
+    for (std::size_t b = 0; b < p.counts.size(); ++b) {
+      const double bh = plot_h * p.counts[b] / most;
       svg += fmt::format("<rect x=\"{:.1f}\" y=\"{:.1f}\" width=\"{:.1f}\" height=\"{:.1f}\" fill=\"#4a7ab8\"><title>{}"
-                         " frames in [{:.3g}, {:.3g}] {}</title></rect>\n",
-                         x0 + b * bar + 1, top + plot_h - bh, bar - 2, bh, counts[b], top_value * b / counts.size(),
-                         top_value * (b + 1) / counts.size(), p.unit);
+                         " {} in [{:.3g}, {:.3g}] {}</title></rect>\n",
+                         x0 + b * bar + 1, top + plot_h - bh, bar - 2, bh, p.counts[b], EscapeMarkup(what),
+                         p.top * b / p.counts.size(), p.top * (b + 1) / p.counts.size(), EscapeMarkup(p.unit));
     }
     svg += fmt::format("<line x1=\"{0}\" y1=\"{1}\" x2=\"{2}\" y2=\"{1}\" stroke=\"#333\"/>\n", x0, top + plot_h, x0 + plot_w);
     svg += fmt::format("<text x=\"{}\" y=\"{}\">0</text><text x=\"{}\" y=\"{}\" text-anchor=\"end\">{:.3g} {}</text>\n",
-                       x0, top + plot_h + 14, x0 + plot_w, top + plot_h + 14, top_value, p.unit);
+                       x0, top + plot_h + 14, x0 + plot_w, top + plot_h + 14, p.top, EscapeMarkup(p.unit));
     svg += fmt::format("<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{}</text>\n", x0 - 4, top + 10, most);
   }
   return svg + "</svg>\n";
+}
+
+// Refine's corrections (metrics "corrections"): how far the frames moved from their priors, as
+// two histograms (camera centres in mm, rotations in degrees) with the median and p95 marked.
+std::string CorrectionsSvg(const nlohmann::json& c) {
+  std::vector<HistogramPanel> panels;
+  for (const auto& [title, key, scale, unit] :
+       {std::tuple{"camera centre moved", "m", 1000.0, "mm"}, std::tuple{"rotation changed", "deg", 1.0, "deg"}}) {
+    const nlohmann::json& hist = c.at(std::string("histogram_") + key);
+    panels.push_back({title, unit, hist.at("counts").get<std::vector<int>>(), hist.at("max").get<double>() * scale,
+                      c.value(std::string("median_") + key, 0.0) * scale, c.value(std::string("p95_") + key, 0.0) * scale,
+                      c.value("frames", 0LL)});
+  }
+  return HistogramsSvg(panels, "frames");
+}
+
+// Refine's reprojection errors before (at the prior poses) and after, in the same bins
+// (metrics "reprojection_histograms", "reprojection_prior", "reprojection").
+std::string ReprojectionSvg(const nlohmann::json& metrics) {
+  const nlohmann::json& h = metrics.at("reprojection_histograms");
+  std::vector<HistogramPanel> panels;
+  for (const auto& [title, hist_key, stats_key] : {std::tuple{"at the prior poses", "prior", "reprojection_prior"},
+                                                   std::tuple{"after refinement", "refined", "reprojection"}}) {
+    const nlohmann::json& stats = metrics.value(stats_key, nlohmann::json::object());
+    panels.push_back({title, "px", h.at(hist_key).at("counts").get<std::vector<int>>(), h.at(hist_key).at("max").get<double>(),
+                      stats.value("median_px", 0.0), stats.value("p95_px", 0.0), stats.value("observations", 0LL)});
+  }
+  return HistogramsSvg(panels, "observations");
 }
 
 // The antimatter15 .splat layout Spark reads: float32 x y z, float32 scale (not log) x3, uint8
@@ -366,6 +393,12 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
         const std::string name = prefix + "corrections.svg";
         WriteFileAtomic(ctx.out_dir / name, CorrectionsSvg(corrections));
         imgs += fmt::format("<img src=\"{0}\" alt=\"pose corrections\">", EscapeMarkup(name));
+      }
+      if (r.type == "refine" && metrics.contains("reprojection_histograms") &&
+          metrics["reprojection_histograms"].contains("prior")) {
+        const std::string name = prefix + "reprojection.svg";
+        WriteFileAtomic(ctx.out_dir / name, ReprojectionSvg(metrics));
+        imgs += fmt::format("<img src=\"{0}\" alt=\"reprojection errors before and after\">", EscapeMarkup(name));
       }
       if (!imgs.empty() || !strip.empty())
         figures += fmt::format("<h3>{}</h3>\n<div class=figs>{}</div>\n{}", EscapeMarkup(r.id), imgs, strip);

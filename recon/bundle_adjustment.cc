@@ -341,6 +341,7 @@ ReprojectionStats ComputeReprojectionStats(const Reconstruction& rec) {
   stats.median = all[all.size() / 2];
   stats.p95 = all[std::min(all.size() - 1, static_cast<std::size_t>(0.95 * all.size()))];
   stats.max = all.back();
+  stats.errors = std::move(all);
   return stats;
 }
 

@@ -73,7 +73,8 @@ struct ReprojectionStats {
   double mean = 0.0, median = 0.0, p95 = 0.0, max = 0.0;  // px
   std::vector<double> per_image_mean;                     // px; NaN without observations
   std::vector<int> per_image_count;
-  nlohmann::json ToJson() const;  // without the per-image lists
+  std::vector<double> errors;                             // px, every observation's, ascending
+  nlohmann::json ToJson() const;  // without the lists
 };
 ReprojectionStats ComputeReprojectionStats(const Reconstruction& reconstruction);
 

@@ -30,6 +30,7 @@ nlohmann::json PoseRefinementResult::ToJson() const {
   return {{"rounds", r},
           {"triangulation", triangulation.ToJson()},
           {"reprojection", reprojection.ToJson()},
+          {"reprojection_prior", reprojection_prior.ToJson()},
           {"refined", refined},
           {"unrefined", unrefined}};
 }
@@ -163,6 +164,7 @@ PoseRefinementResult RefinePoses(const PoseRefinementOptions& o, Reconstruction&
         result.triangulation = TriangulatePoints(tri, rec);
       }
     }
+    if (round == 0) result.reprojection_prior = ComputeReprojectionStats(rec);
     ExcludeWeak(o, rec);
     std::vector<std::size_t> inliers;
     for (const Point3D& p : rec.points) inliers.push_back(p.triangulated ? p.inliers.size() : 0);

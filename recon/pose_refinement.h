@@ -43,6 +43,7 @@ struct PoseRefinementResult {
   std::vector<BundleAdjustmentSummary> rounds;
   TriangulationStats triangulation;  // of the last retriangulation
   ReprojectionStats reprojection;    // after the last round
+  ReprojectionStats reprojection_prior;  // before: round 0's points, triangulated at the prior poses
   int refined = 0;
   int unrefined = 0;
   nlohmann::json ToJson() const;

@@ -76,6 +76,14 @@ nlohmann::json ErrorStats(const std::vector<double>& metres, const std::vector<d
 // How far refine moved the refined frames from their priors (camera centres, m; rotations,
 // deg): quantiles and a 12-bin histogram from 0 to the largest, what a user without ground
 // truth can judge a refinement by.
+// Counts of `values` in 12 equal bins over [0, top]; values above top count in the last bin.
+nlohmann::json Histogram(const std::vector<double>& values, double top) {
+  constexpr int kBins = 12;
+  std::vector<int> counts(kBins, 0);
+  for (double x : values) ++counts[top > 0 ? std::clamp(static_cast<int>(x / top * kBins), 0, kBins - 1) : 0];
+  return {{"max", top}, {"counts", counts}};
+}
+
 nlohmann::json Corrections(const Reconstruction& rec) {
   std::vector<double> metres, degrees;
   for (const RefineImage& im : rec.images) {
@@ -85,18 +93,21 @@ nlohmann::json Corrections(const Reconstruction& rec) {
     degrees.push_back(RotationAngleDeg(prior.rotation, refined.rotation));
   }
   if (metres.empty()) return {{"frames", 0}};
-  const auto histogram = [](const std::vector<double>& v) {
-    constexpr int kBins = 12;
-    const double top = *std::max_element(v.begin(), v.end());
-    std::vector<int> counts(kBins, 0);
-    for (double x : v) ++counts[top > 0 ? std::min(kBins - 1, static_cast<int>(x / top * kBins)) : 0];
-    return nlohmann::json{{"max", top}, {"counts", counts}};
-  };
   nlohmann::json out = ErrorStats(metres, degrees);
   out["frames"] = metres.size();
-  out["histogram_m"] = histogram(metres);
-  out["histogram_deg"] = histogram(degrees);
+  out["histogram_m"] = Histogram(metres, *std::max_element(metres.begin(), metres.end()));
+  out["histogram_deg"] = Histogram(degrees, *std::max_element(degrees.begin(), degrees.end()));
   return out;
+}
+
+// Reprojection errors before (round 0: points triangulated at the prior poses) and after
+// refinement, counted in the same 12 bins up to the prior errors' 99th percentile (larger
+// errors in the last bin), so the two histograms compare bin for bin.
+nlohmann::json ReprojectionHistograms(const PoseRefinementResult& r) {
+  const std::vector<double>& before = r.reprojection_prior.errors;
+  if (before.empty() || r.reprojection.errors.empty()) return nlohmann::json::object();
+  const double top = std::max(before[std::min(before.size() - 1, before.size() * 99 / 100)], 1e-3);
+  return {{"prior", Histogram(before, top)}, {"refined", Histogram(r.reprojection.errors, top)}};
 }
 
 // Errors after the similarity (Umeyama) that best maps the refined camera centres onto the true
@@ -510,6 +521,8 @@ nlohmann::json RunRefine(const RefineOptions& given, const fs::path& log_dir, co
       {"refinement", refinement.ToJson()},
       {"instances", instance_metrics}};
   metrics["corrections"] = Corrections(rec);
+  metrics["reprojection_prior"] = refinement.reprojection_prior.ToJson();
+  metrics["reprojection_histograms"] = ReprojectionHistograms(refinement);
   std::vector<double> pm, pd, rm, rd;
   for (std::size_t i = 0; i < frames.size(); ++i) {
     if (!frames[i].world_from_cam_gt) continue;

@@ -130,7 +130,12 @@ TEST_F(BrowserTest, ReportEmbedsAViewerPerModel) {
   const json corrections = {{"frames", 30}, {"median_m", 0.004}, {"p95_m", 0.011}, {"median_deg", 0.05},
                             {"p95_deg", 0.2}, {"histogram_m", {{"max", 0.02}, {"counts", {9, 8, 6, 3, 2, 1, 0, 0, 0, 0, 0, 1}}}},
                             {"histogram_deg", {{"max", 0.3}, {"counts", {12, 9, 5, 2, 1, 0, 0, 0, 0, 0, 0, 1}}}}};
-  WriteManifest(refine, "refine", "refine", {{"metrics", {{"corrections", corrections}}}});
+  const json reprojection = {{"prior", {{"max", 3.0}, {"counts", {50, 80, 60, 40, 30, 20, 10, 8, 6, 4, 2, 9}}}},
+                              {"refined", {{"max", 3.0}, {"counts", {300, 120, 30, 8, 2, 1, 0, 0, 0, 0, 0, 0}}}}};
+  WriteManifest(refine, "refine", "refine",
+                {{"metrics", {{"corrections", corrections}, {"reprojection_histograms", reprojection},
+                              {"reprojection_prior", {{"observations", 319}, {"median_px", 0.9}, {"p95_px", 2.6}}},
+                              {"reprojection", {{"observations", 461}, {"median_px", 0.2}, {"p95_px", 0.6}}}}}});
   WriteFileAtomic(refine / "views" / "7.json", ViewSet().dump(2));
   WriteManifest(splat, "splat/7", "splat",
                 {{"inputs", {{"refine", {{"stage", "refine"}, {"key", std::string(64, 'b')}}}}},
@@ -156,7 +161,7 @@ TEST_F(BrowserTest, ReportEmbedsAViewerPerModel) {
   Browser browser(*chromium_, out_);
   const std::vector<fs::path> viewers = CheckPage(browser, ctx.out_dir / "index.html", out_, "report.png");
   const std::string html = ReadTextFile(ctx.out_dir / "index.html");
-  for (const char* figure : {"refine_corrections.svg", "fly_site.svg", "fly_tracking.svg", "splat_7_curve.svg"}) {
+  for (const char* figure : {"refine_corrections.svg", "refine_reprojection.svg", "fly_site.svg", "fly_tracking.svg", "splat_7_curve.svg"}) {
     ASSERT_TRUE(fs::exists(ctx.out_dir / figure)) << figure;
     EXPECT_EQ(test::XmlError(ReadTextFile(ctx.out_dir / figure)), "") << figure;
     EXPECT_NE(html.find(figure), std::string::npos) << figure;

@@ -57,8 +57,10 @@ class Browser {
   Browser(const fs::path& chromium, const fs::path& out_dir) {
     int to_browser[2], from_browser[2];
     if (::pipe(to_browser) != 0 || ::pipe(from_browser) != 0) throw std::runtime_error("pipe failed");
-    profile_ = out_dir / "profile";
-    fs::remove_all(profile_);
+    // A fresh profile per browser: a previous one's helper processes may still be writing theirs.
+    static int browsers = 0;
+    profile_ = out_dir / fmt::format("profile-{}-{}", ::getpid(), ++browsers);
+    RemoveProfile();
     const std::vector<std::string> args = {
         chromium.string(), "--headless", "--no-sandbox", "--remote-debugging-pipe", "--no-first-run",
         "--no-default-browser-check", "--disable-extensions", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
@@ -87,7 +89,18 @@ class Browser {
     ::kill(pid_, SIGTERM);
     int status = 0;
     ::waitpid(pid_, &status, 0);
-    fs::remove_all(profile_);
+    RemoveProfile();
+  }
+
+  // Never throws (a destructor calls it): Chromium's helper processes outlive the browser
+  // process for a moment and may still create files in the profile, so it tries for up to 5 s.
+  void RemoveProfile() noexcept {
+    for (int attempt = 0; attempt < 50; ++attempt) {
+      std::error_code error;
+      fs::remove_all(profile_, error);
+      if (!error) return;
+      ::usleep(100000);
+    }
   }
 
   // Sends a command to the page (or the browser with session ""); returns its result.
