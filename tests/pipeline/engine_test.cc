@@ -37,18 +37,21 @@ void RegisterTestStages() {
                        return nlohmann::json{
                            {"start_us", std::chrono::duration_cast<us>(start.time_since_epoch()).count()},
                            {"end_us", std::chrono::duration_cast<us>(end.time_since_epoch()).count()}};
-                     }});
-  RegisterStageType({"fail", 1, [](const StageContext&) -> nlohmann::json { ThrowInput("stage failed on purpose"); }});
+                     },
+                     ""});
+  RegisterStageType({"fail", 1, [](const StageContext&) -> nlohmann::json { ThrowInput("stage failed on purpose"); }, ""});
   // Leaves flush-to-zero and denormals-are-zero on, as a library might.
   RegisterStageType({"leave_ftz", 1, [](const StageContext& ctx) {
                        _mm_setcsr(_mm_getcsr() | 0x8040);
                        WriteFileAtomic(ctx.out_dir / "out.txt", "ftz");
                        return nlohmann::json::object();
-                     }});
+                     },
+                     ""});
   RegisterStageType({"record_fp", 1, [](const StageContext& ctx) {
                        WriteFileAtomic(ctx.out_dir / "out.txt", "fp");
                        return nlohmann::json{{"mxcsr", _mm_getcsr() & ~0x3fu}};
-                     }});
+                     },
+                     ""});
 }
 
 class Engine : public ::testing::Test {
@@ -251,7 +254,9 @@ TEST_F(Engine, EveryStageStartsInTheDefaultFloatingPointEnvironment) {
   _mm_setcsr(before);
   ASSERT_EQ(out.size(), 2u);
   for (const StageOutcome& o : out)
-    if (o.id == "after") EXPECT_EQ(o.manifest["metrics"]["mxcsr"].get<unsigned>(), 0x1f80u);
+    if (o.id == "after") {
+      EXPECT_EQ(o.manifest["metrics"]["mxcsr"].get<unsigned>(), 0x1f80u);
+    }
 }
 
 TEST_F(Engine, GraphErrorsAreInputErrors) {

@@ -282,7 +282,9 @@ TEST(Triage, RunsOnACaptureLog) {
   const std::string svg = ReadTextFile(dir / "out" / "quality.svg");
   EXPECT_EQ(test::XmlError(svg), "");
   EXPECT_EQ(svg.find(" < "), std::string::npos);
-  if (m["dropped_by_reason"].contains("blur")) EXPECT_NE(svg.find(" &lt; "), std::string::npos);
+  if (m["dropped_by_reason"].contains("blur")) {
+    EXPECT_NE(svg.find(" &lt; "), std::string::npos);
+  }
   // A thumbnail per dropped frame (fewer than `thumbnails` here), none for the kept ones.
   int thumbs = 0;
   if (std::filesystem::exists(dir / "out" / "thumbs")) {

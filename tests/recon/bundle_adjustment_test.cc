@@ -190,7 +190,9 @@ TEST(BundleAdjustment, IterativeSchurAgreesWithSparseSchur) {
       its += r.iterations;
       EXPECT_TRUE(r.usable);
       EXPECT_EQ(r.solver.rfind(solver, 0), 0u) << r.solver;
-      if (tolerance > 0) EXPECT_NE(r.termination, "failure");
+      if (tolerance > 0) {
+        EXPECT_NE(r.termination, "failure");
+      }
     }
     std::printf("%s/%s, pose tolerance %g: %d iterations in %zu rounds, median %.4f m %.3f deg\n", solver,
                 preconditioner, tolerance, its, result.rounds.size(), e.median_m, e.median_deg);

@@ -159,7 +159,9 @@ TEST(ErrorMap, BlackWhereRenderAndTruthAgreeBrightWhereTheyDiffer) {
   EXPECT_GT(differ[0] + differ[1] + differ[2], 400);
   for (int y = 0; y < h; ++y)
     for (int x = 0; x < w; ++x)
-      if (x != 1 || y != 0) EXPECT_EQ(map.at<cv::Vec3b>(y, x), agree);
+      if (x != 1 || y != 0) {
+        EXPECT_EQ(map.at<cv::Vec3b>(y, x), agree);
+      }
 }
 
 TEST(TrainSplat, BatchedOptimiserStepsTrainAndResumeExactly) {
