@@ -52,7 +52,7 @@ ChartSeries Series(const std::string& label, const std::string& colour) {
 }  // namespace
 
 std::string SiteFromAboveSvg(const fs::path& segments_ply, const nlohmann::json& plan, const fs::path& plan_dir,
-                             const nlohmann::json& flight, const fs::path& flown_tum) {
+                             const nlohmann::json& flight, const std::vector<TimedPose>& flown_poses) {
   // What is drawn, in metres.
   std::vector<Eigen::Vector2d> ground, structure;
   if (!segments_ply.empty()) {
@@ -91,8 +91,7 @@ std::string SiteFromAboveSvg(const fs::path& segments_ply, const nlohmann::json&
       if (p.is_array() && p.size() >= 2) transit.emplace_back(p[0].get<double>(), p[1].get<double>());
     if (transit.size() >= 2) transits.push_back(std::move(transit));
   }
-  const std::vector<Eigen::Vector2d> flown = fs::exists(flown_tum) ? Thinned(ReadTum(flown_tum), 4000)
-                                                                    : std::vector<Eigen::Vector2d>();
+  const std::vector<Eigen::Vector2d> flown = Thinned(flown_poses, 4000);
 
   // The extent: 0.5 % to 99.5 % of the points (a stray return 20 km out does not shrink the
   // site to a dot), widened to every path and footprint, plus a margin.
@@ -225,11 +224,11 @@ std::string SiteFromAboveSvg(const fs::path& segments_ply, const nlohmann::json&
   return s + "</svg>\n";
 }
 
-std::string TrackingSvg(const fs::path& log_dir, const nlohmann::json& flight) {
-  const std::vector<TimedPose> body = ReadTum(log_dir / "body_gt.tum");
-  const std::vector<TimedPose> reference = ReadTum(log_dir / "reference_body.tum");
-  MAVIS_CHECK_INPUT(body.size() >= 2 && reference.size() >= 2, "{}: body_gt.tum and reference_body.tum need two poses each",
-                    log_dir.string());
+std::string TrackingSvg(const std::vector<TimedPose>& body, const std::vector<TimedPose>& reference,
+                        const nlohmann::json& flight) {
+  MAVIS_CHECK_INPUT(body.size() >= 2 && reference.size() >= 2,
+                    "tracking figure: the flown and the reference trajectory need two poses each ({} and {})", body.size(),
+                    reference.size());
   // The reference at each flown time, linearly between its samples (both files are in time order).
   std::vector<double> time, error, speed;
   std::size_t j = 0;

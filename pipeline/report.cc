@@ -21,6 +21,7 @@
 #include "core/markup.h"
 #include "core/image.h"
 #include "core/stats.h"
+#include "datasets/tum.h"
 #include "pipeline/figures.h"
 #include "splatting/gaussians.h"
 #include "splatting/sh.h"
@@ -356,13 +357,16 @@ nlohmann::json RunReportStage(const StageContext& ctx) {
       const Result* plan = input_of(r, "plan");
       const Result* segment = plan ? input_of(*plan, "segment") : nullptr;
       const std::string site_svg = prefix + "site.svg", tracking_svg = prefix + "tracking.svg";
+      const fs::path log = r.dir / "log";
+      const std::vector<TimedPose> flown =
+          fs::exists(log / "body_gt.tum") ? ReadTum(log / "body_gt.tum") : std::vector<TimedPose>();
       WriteFileAtomic(ctx.out_dir / site_svg,
                       SiteFromAboveSvg(segment ? segment->dir / "segments.ply" : fs::path(),
                                        plan ? nlohmann::json::parse(ReadTextFile(plan->dir / "plan.json")) : nlohmann::json(),
-                                       plan ? plan->dir : fs::path(), metrics, r.dir / "log" / "body_gt.tum"));
+                                       plan ? plan->dir : fs::path(), metrics, flown));
       std::string imgs = fmt::format("<img class=wide src=\"{0}\" alt=\"the site from above\">", EscapeMarkup(site_svg));
-      if (fs::exists(r.dir / "log" / "reference_body.tum")) {
-        WriteFileAtomic(ctx.out_dir / tracking_svg, TrackingSvg(r.dir / "log", metrics));
+      if (!flown.empty() && fs::exists(log / "reference_body.tum")) {
+        WriteFileAtomic(ctx.out_dir / tracking_svg, TrackingSvg(flown, ReadTum(log / "reference_body.tum"), metrics));
         imgs += fmt::format("<img class=wide src=\"{0}\" alt=\"tracking error and speed\">", EscapeMarkup(tracking_svg));
       }
       flights += fmt::format("<div class=figs>{}</div>\n", imgs) + FlightTable(r.id, metrics);

@@ -27,6 +27,7 @@
 #include "core/fs.h"
 #include "core/log.h"
 #include "core/parallel.h"
+#include "core/stats.h"
 #include "datasets/mesh_sampling.h"
 #include "datasets/site_generator.h"
 #include "flight/localization/vgicp.h"
@@ -65,22 +66,17 @@ Rigid3d FromMatrix(const Eigen::Matrix4f& m) {
   return {Eigen::Quaterniond(r), m.topRightCorner<3, 1>().cast<double>()};
 }
 
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : (v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]));
-}
-
 struct Errors {
   std::vector<double> seconds, metres, degrees;
   int iterations = 0, converged = 0;
   nlohmann::json Summary(double ok_m, double ok_deg) const {
     int ok = 0;
     for (std::size_t i = 0; i < metres.size(); ++i) ok += metres[i] < ok_m && degrees[i] < ok_deg;
-    return {{"median_seconds", Median(seconds)},
+    return {{"median_seconds", Quantile(seconds, 0.5)},
             {"max_seconds", *std::max_element(seconds.begin(), seconds.end())},
-            {"median_translation_error_m", Median(metres)},
+            {"median_translation_error_m", Quantile(metres, 0.5)},
             {"max_translation_error_m", *std::max_element(metres.begin(), metres.end())},
-            {"median_rotation_error_deg", Median(degrees)},
+            {"median_rotation_error_deg", Quantile(degrees, 0.5)},
             {"max_rotation_error_deg", *std::max_element(degrees.begin(), degrees.end())},
             {"within_5cm_1deg", ok},
             {"converged", converged},
@@ -156,16 +152,16 @@ nlohmann::json RunMap(const std::string& name, const std::vector<Eigen::Vector3f
   out["vgicp_2_threads"] = vgicp.Summary(0.05, 1.0);
   out["vgicp_serial"] = vgicp_serial.Summary(0.05, 1.0);
   out["pcl_gicp"] = gicp.Summary(0.05, 1.0);
-  out["speedup_median_2_threads"] = Median(gicp.seconds) / Median(vgicp.seconds);
-  out["speedup_median_serial"] = Median(gicp.seconds) / Median(vgicp_serial.seconds);
+  out["speedup_median_2_threads"] = Quantile(gicp.seconds, 0.5) / Quantile(vgicp.seconds, 0.5);
+  out["speedup_median_serial"] = Quantile(gicp.seconds, 0.5) / Quantile(vgicp_serial.seconds, 0.5);
   for (std::size_t i = 0; i < pairs.size(); ++i) {
     out["pairs"].push_back({{"scan_points", pairs[i].scan.size()},
                             {"vgicp_seconds", vgicp.seconds[i]}, {"vgicp_error_m", vgicp.metres[i]}, {"vgicp_error_deg", vgicp.degrees[i]},
                             {"pcl_seconds", gicp.seconds[i]}, {"pcl_error_m", gicp.metres[i]}, {"pcl_error_deg", gicp.degrees[i]}});
   }
   std::printf("%s map (%zu points): VGICP %.1f ms (serial %.1f ms), %.2f cm / %.3f deg median; PCL GICP %.1f ms, %.2f cm / %.3f deg; %.1fx\n",
-              name.c_str(), map.size(), 1e3 * Median(vgicp.seconds), 1e3 * Median(vgicp_serial.seconds), 100 * Median(vgicp.metres),
-              Median(vgicp.degrees), 1e3 * Median(gicp.seconds), 100 * Median(gicp.metres), Median(gicp.degrees),
+              name.c_str(), map.size(), 1e3 * Quantile(vgicp.seconds, 0.5), 1e3 * Quantile(vgicp_serial.seconds, 0.5), 100 * Quantile(vgicp.metres, 0.5),
+              Quantile(vgicp.degrees, 0.5), 1e3 * Quantile(gicp.seconds, 0.5), 100 * Quantile(gicp.metres, 0.5), Quantile(gicp.degrees, 0.5),
               out["speedup_median_2_threads"].get<double>());
   return out;
 }

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "core/error.h"
 #include "core/hash.h"
 #include "tests/pipeline/report_inputs.h"
 #include "tests/xml_check.h"
@@ -23,7 +24,7 @@ class FiguresTest : public testing::Test {
   std::string Site() const {
     return SiteFromAboveSvg(in_.segment / "segments.ply", nlohmann::json::parse(ReadTextFile(in_.plan / "plan.json")),
                             in_.plan, nlohmann::json::parse(ReadTextFile(in_.fly / "manifest.json"))["metrics"],
-                            in_.fly / "log" / "body_gt.tum");
+                            ReadTum(in_.fly / "log" / "body_gt.tum"));
   }
   // The width in pixels of the footprint rectangle whose title starts with `title`.
   static double FootprintWidth(const std::string& svg, const std::string& title) {
@@ -80,14 +81,15 @@ TEST_F(FiguresTest, ASinglePointFarAwayDoesNotShrinkTheSite) {
 }
 
 TEST_F(FiguresTest, WithoutPlanOrSegmentsTheFlightStillDraws) {
-  const std::string svg = SiteFromAboveSvg({}, nlohmann::json(), {}, nlohmann::json::object(), in_.fly / "log" / "body_gt.tum");
+  const std::string svg = SiteFromAboveSvg({}, nlohmann::json(), {}, nlohmann::json::object(), ReadTum(in_.fly / "log" / "body_gt.tum"));
   EXPECT_EQ(test::XmlError(svg), "");
   EXPECT_NE(svg.find("<title>flown path</title>"), std::string::npos);
 }
 
 TEST_F(FiguresTest, TrackingErrorIsTheDistanceToTheReference) {
   const nlohmann::json flight = nlohmann::json::parse(ReadTextFile(in_.fly / "manifest.json"))["metrics"];
-  const std::string svg = TrackingSvg(in_.fly / "log", flight);
+  const std::string svg =
+      TrackingSvg(ReadTum(in_.fly / "log" / "body_gt.tum"), ReadTum(in_.fly / "log" / "reference_body.tum"), flight);
   EXPECT_EQ(test::XmlError(svg), "");
   EXPECT_NE(svg.find("RMSE 2.00 cm, max 2.00 cm"), std::string::npos) << svg.substr(0, 600);
   // 1.5 m radius once round in 40 s: 0.236 m/s.
@@ -96,8 +98,9 @@ TEST_F(FiguresTest, TrackingErrorIsTheDistanceToTheReference) {
 }
 
 TEST_F(FiguresTest, TrackingNeedsBothTrajectories) {
-  fs::remove(in_.fly / "log" / "reference_body.tum");
-  EXPECT_THROW(TrackingSvg(in_.fly / "log", nlohmann::json::object()), std::exception);
+  const std::vector<TimedPose> body = ReadTum(in_.fly / "log" / "body_gt.tum");
+  EXPECT_THROW(TrackingSvg(body, {}, nlohmann::json::object()), InputError);
+  EXPECT_THROW(TrackingSvg({body[0]}, body, nlohmann::json::object()), InputError);
 }
 
 TEST_F(FiguresTest, TrainingCurveShowsHeldOutPsnrWhereMeasured) {
