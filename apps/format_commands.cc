@@ -1,9 +1,17 @@
-// `mavis import` and `mavis export`: capture logs from and to COLMAP, nerfstudio and image folders.
+// `mavis import` and `mavis export`: capture logs from and to COLMAP, nerfstudio and image folders;
+// `mavis import-cloud`: labelled clouds from annotated real scans (S3DIS).
+#include <cstdint>
+#include <iostream>
+#include <map>
 #include <memory>
+
+#include <nlohmann/json.hpp>
 
 #include "apps/command.h"
 #include "core/error.h"
 #include "datasets/import_export.h"
+#include "datasets/s3dis.h"
+#include "datasets/site.h"
 
 namespace mavis {
 namespace {
@@ -17,6 +25,30 @@ struct ExportCommand {
   ExportOptions options;
   std::string log, out;
 };
+
+struct ImportCloudCommand {
+  std::string s3dis, out;
+  bool ascii = false;
+};
+
+// What the import made, on stdout: per-label point counts and which files became which instance.
+nlohmann::json S3disSummary(const S3disRoom& room) {
+  std::map<std::string, std::size_t> points;
+  std::map<std::int32_t, nlohmann::json> instances;
+  for (const S3disObject& o : room.objects) {
+    points[LabelName(static_cast<Label>(o.label))] += o.count;
+    if (o.instance < 0) continue;
+    nlohmann::json& i = instances[o.instance];
+    i["id"] = o.instance;
+    i["class"] = LabelName(static_cast<Label>(o.label));
+    i["files"].push_back(o.file);
+    i["points"] = i.value("points", std::size_t{0}) + o.count;
+  }
+  nlohmann::json list = nlohmann::json::array();
+  for (auto& [id, i] : instances) list.push_back(std::move(i));
+  return {{"points", room.cloud.size()}, {"label_points", points}, {"files", room.objects.size()},
+          {"unknown_classes", room.unknown_classes}, {"instances", list}};
+}
 
 void Setup(CLI::App& app) {
   auto* imp = app.add_subcommand("import", "Make a capture log from a COLMAP model, a nerfstudio folder or images + TUM poses");
@@ -65,6 +97,20 @@ void Setup(CLI::App& app) {
   exp->callback([ex] {
     RequireExisting(ex->log, "--log");
     ExportCaptureLog(ex->log, ex->out, ex->options);
+  });
+
+  auto* cloud = app.add_subcommand(
+      "import-cloud", "Make a labelled cloud (x y z label instance, for segment --map and --truth) from an S3DIS room");
+  auto ic = std::make_shared<ImportCloudCommand>();
+  cloud->add_option("--s3dis", ic->s3dis, "S3DIS room folder (Area_N/<room>, holding Annotations/<class>_<k>.txt)")
+      ->required();
+  cloud->add_option("--out", ic->out, "Cloud to write (.ply or .pcd)")->required()->check(OutputFile());
+  cloud->add_flag("--ascii", ic->ascii, "Write ascii instead of binary");
+  cloud->callback([ic] {
+    CheckCloudExtension(ic->out);
+    const S3disRoom room = ReadS3disRoom(ic->s3dis);
+    WriteCloud(ic->out, room.cloud, {.binary = !ic->ascii});
+    std::cout << S3disSummary(room).dump(1) << "\n";
   });
 }
 

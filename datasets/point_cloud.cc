@@ -361,22 +361,24 @@ void WritePcdCloud(const fs::path& path, const LabelledCloud& cloud, bool binary
 
 }  // namespace
 
-LabelledCloud ReadCloud(const fs::path& path) {
+void CheckCloudExtension(const fs::path& path) {
   const std::string ext = Extension(path);
-  LabelledCloud cloud;
-  if (ext == ".ply") cloud = ReadPlyCloud(path);
-  else if (ext == ".pcd") cloud = ReadPcdCloud(path);
-  else ThrowInput("{}: unknown point cloud extension '{}' (use .ply or .pcd)", path.string(), ext);
+  MAVIS_CHECK_INPUT(ext == ".ply" || ext == ".pcd", "{}: unknown point cloud extension '{}' (use .ply or .pcd)",
+                    path.string(), ext);
+}
+
+LabelledCloud ReadCloud(const fs::path& path) {
+  CheckCloudExtension(path);
+  LabelledCloud cloud = Extension(path) == ".ply" ? ReadPlyCloud(path) : ReadPcdCloud(path);
   cloud.Check(path.string());
   return cloud;
 }
 
 void WriteCloud(const fs::path& path, const LabelledCloud& cloud, const CloudWriteOptions& options) {
   cloud.Check(path.string());
-  const std::string ext = Extension(path);
-  if (ext == ".ply") WritePlyCloud(path, cloud, options.binary);
-  else if (ext == ".pcd") WritePcdCloud(path, cloud, options.binary);
-  else ThrowInput("{}: unknown point cloud extension '{}' (use .ply or .pcd)", path.string(), ext);
+  CheckCloudExtension(path);
+  if (Extension(path) == ".ply") WritePlyCloud(path, cloud, options.binary);
+  else WritePcdCloud(path, cloud, options.binary);
 }
 
 }  // namespace mavis

@@ -35,6 +35,9 @@ struct CloudWriteOptions {
 // file, property, point and value on a label that is not a whole number in 0..255 or an
 // instance that is not a whole number in int32 range (whatever type the file stores them in).
 LabelledCloud ReadCloud(const std::filesystem::path& path);
+// Throws InputError unless the extension is one ReadCloud and WriteCloud know (.ply, .pcd; any
+// case): for commands that check their output's name before long work.
+void CheckCloudExtension(const std::filesystem::path& path);
 // Atomic. PCD writes label as U4 and instance as I4 so PCL's PointXYZL reads it.
 void WriteCloud(const std::filesystem::path& path, const LabelledCloud& cloud, const CloudWriteOptions& options = {});
 

@@ -5,13 +5,17 @@
 #include <algorithm>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <map>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/fs.h"
 #include "core/image.h"
+#include "datasets/point_cloud.h"
 #include "tests/datasets/formats_test_data.h"
+#include "tests/datasets/s3dis_room.h"
 
 namespace mavis {
 namespace {
@@ -51,6 +55,26 @@ class FormatsCli : public testing::Test {
   }
   fs::path root_;
 };
+
+TEST_F(FormatsCli, ImportCloudMakesALabelledCloudOfAnS3disRoomOrFailsInOneLine) {
+  std::map<std::string, int> counts;
+  const fs::path room = test::WriteS3disRoom(root_ / "s3dis", &counts);
+  const fs::path pcd = root_ / "room.pcd";
+  const CliResult run = Mavis("import-cloud --s3dis '" + room.string() + "' --out '" + pcd.string() + "'", root_);
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  const LabelledCloud cloud = ReadCloud(pcd);
+  EXPECT_EQ(cloud.size(), cloud.label.size());
+  EXPECT_EQ(cloud.size(), cloud.instance.size());
+  EXPECT_EQ(std::count(cloud.label.begin(), cloud.label.end(), 1), counts["floor_1.txt"]);
+
+  ExpectBadInput("import-cloud --s3dis '" + (root_ / "s3dis" / "Area_1").string() + "'", root_ / "a.ply",
+                 "an S3DIS area, not a room");
+  ExpectBadInput("import-cloud --s3dis '" + root_.string() + "'", root_ / "b.ply", "not an S3DIS room folder");
+  ExpectBadInput("import-cloud --s3dis '" + room.string() + "'", root_ / "c.xyz", "unknown point cloud extension");
+  std::ofstream(room / "Annotations" / "chair_2.txt") << "1 2 3 4 5 6\n1 2 3 4 5\n";
+  ExpectBadInput("import-cloud --s3dis '" + room.string() + "'", root_ / "d.ply",
+                 "chair_2.txt:2: expected six finite numbers 'x y z r g b', got '1 2 3 4 5'");
+}
 
 TEST_F(FormatsCli, ImportAndExportWork) {
   test::WriteColmapDataset(root_ / "colmap");
