@@ -11,8 +11,17 @@
 namespace mavis {
 
 // Throws naming the first key of `given` (at any depth) that `known` lacks: the option
-// structs read only the keys they know, so a misspelt option would be silently ignored.
+// structs read only the keys they know, so a misspelt option would be silently ignored. Also
+// names a value of the wrong kind: an integer option given 2.5 (nlohmann would truncate it),
+// a number given "0.5", a flag given 1; null defaults (unset optionals) take anything.
 void CheckKnownKeys(const nlohmann::json& given, const nlohmann::json& known, const std::string& where);
+
+// Adds one option given as "KEY=VALUE" (nested keys with dots: csf.cloth_resolution=0.4) to
+// `patch`, VALUE read as the kind of the option's default in `known` (number, whole number,
+// true/false, text). Throws InputError "WHERE: ..." naming the key for an unknown key, a
+// missing '=' or a value of the wrong kind; ranges are the options' Check().
+void SetOption(nlohmann::json& patch, const nlohmann::json& known, const std::string& assignment,
+               const std::string& where);
 
 // Options from their JSON (absent keys: defaults), unknown keys refused, then Check().
 template <typename T>

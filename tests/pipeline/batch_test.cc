@@ -126,6 +126,50 @@ TEST(StageOptions, PartialNestedOptionsKeepTheEnclosingDefaults) {
   EXPECT_EQ(fly.capture.subframes, FlyOptions::DefaultCapture().subframes);
 }
 
+TEST_F(BatchConfig, OptionValuesOfTheWrongKindNameTheirKey) {
+  const auto check = [&](const nlohmann::json& config) {
+    return ErrorOf([&] { CheckBatch(config, dir_); });
+  };
+  // nlohmann would truncate 2.5 to 2 and wrap 2^32 + 2 to 2; both are refused.
+  EXPECT_NE(check({{"segment", {{"csf", {{"rigidness", 2.5}}}}}}).find("segment.csf.rigidness must be a whole number"),
+            std::string::npos);
+  EXPECT_NE(check({{"segment", {{"csf", {{"rigidness", 4294967298LL}}}}}}).find("segment.csf.rigidness must be a whole number"),
+            std::string::npos);
+  EXPECT_NE(check({{"segment", {{"roof_band", "0.3"}}}}).find("segment.roof_band must be a number, got \"0.3\""),
+            std::string::npos);
+  EXPECT_NE(check({{"segment", {{"csf", {{"slope_smoothing", 1}}}}}}).find("segment.csf.slope_smoothing must be true or false"),
+            std::string::npos);
+  EXPECT_NE(check({{"segment", {{"csf", 0.5}}}}).find("segment.csf must be an object"), std::string::npos);
+  EXPECT_EQ(check({{"segment", {{"roof_band", 1}, {"csf", {{"rigidness", 2.0}}}}}}), "");  // 1 for 1.0, 2.0 for 2
+}
+
+TEST(StageOptions, SetOptionTypesTheValueAfterTheDefault) {
+  const nlohmann::json known = {{"a", 1.5}, {"n", 3}, {"flag", true}, {"name", "x"}, {"group", {{"b", 0.5}}}};
+  nlohmann::json patch = nlohmann::json::object();
+  SetOption(patch, known, "a=2", "--set");
+  SetOption(patch, known, "group.b=0.25", "--set");
+  SetOption(patch, known, "flag=false", "--set");
+  SetOption(patch, known, "name=1e3", "--set");  // text options take the text as it is
+  SetOption(patch, known, "n=-4", "--set");
+  EXPECT_EQ(patch, nlohmann::json({{"a", 2}, {"group", {{"b", 0.25}}}, {"flag", false}, {"name", "1e3"}, {"n", -4}}));
+  const auto error = [&](const std::string& assignment) {
+    return ErrorOf([&] { SetOption(patch, known, assignment, "--set"); });
+  };
+  EXPECT_EQ(error("c=1"), "--set: unknown option 'c' (known: a, flag, group, n, name)");
+  EXPECT_EQ(error("group.c=1"), "--set: unknown option 'group.c' (known in group: b)");
+  EXPECT_EQ(error("a.b=1"), "--set: unknown option 'a.b' ('a' has no fields)");
+  EXPECT_EQ(error("group=1"), "--set: 'group' is a group of options, set one of: b");
+  EXPECT_EQ(error("a"), "--set: 'a' is not KEY=VALUE");
+  EXPECT_EQ(error("=1"), "--set: '=1' is not KEY=VALUE");
+  EXPECT_EQ(error("a=x"), "--set: a: 'x' is not a number, true/false or JSON value");
+  EXPECT_EQ(error("a="), "--set: a: '' is not a number, true/false or JSON value");
+  EXPECT_EQ(error("n=1.5"), "--set: n must be a whole number in int range, got '1.5'");
+  EXPECT_EQ(error("flag=1"), "--set: flag must be true or false, got '1'");
+  nlohmann::json fresh = nlohmann::json::object();  // a failed assignment leaves the patch as it was
+  EXPECT_NE(ErrorOf([&] { SetOption(fresh, known, "group.b=x", "--set"); }), "");
+  EXPECT_EQ(fresh, nlohmann::json::object());
+}
+
 TEST_F(BatchConfig, OptionTyposStopTheBatchBeforeAnyWork) {
   const auto check = [&](const nlohmann::json& config) {
     return ErrorOf([&] { CheckBatch(config, dir_); });
