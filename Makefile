@@ -54,7 +54,7 @@ test-asan: deps $(ASAN_BUILD)/CMakeCache.txt
 
 # CI's share of it: the parsers and formats (core, datasets, quality), whose libraries build
 # in minutes; the whole of test-asan needs a second build of everything (PCL, Ceres).
-ASAN_FAST_TESTS = core_test tum_test capture_log_test cloud_test colmap_test nerfstudio_test formats_test import_test quality_test
+ASAN_FAST_TESTS = core_test tum_test capture_log_test cloud_test s3dis_test colmap_test nerfstudio_test formats_test import_test quality_test
 test-asan-fast: deps $(ASAN_BUILD)/CMakeCache.txt
 	cmake --build $(ASAN_BUILD) -j $(JOBS) --target $(ASAN_FAST_TESTS)
 	cd $(ASAN_BUILD) && $(SANITIZER_ENV) ctest --output-on-failure -j $(JOBS) \

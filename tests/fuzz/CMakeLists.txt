@@ -58,6 +58,7 @@ mavis_fuzzer(config)            # pipeline/config: batch YAML and JSON
 mavis_fuzzer(niqe_model)        # quality/niqe: OpenCV YAML model
 mavis_fuzzer(splat_checkpoint)  # splatting/trainer: checkpoint.bin
 mavis_fuzzer(splat_ply)         # splatting/gaussians: Inria 3DGS PLY
+mavis_fuzzer(s3dis)             # datasets/s3dis: lines of an annotation file
 
 get_property(all_targets GLOBAL PROPERTY MAVIS_FUZZ_TARGETS)
 add_custom_target(fuzzers DEPENDS ${all_targets})
