@@ -141,7 +141,9 @@ S3disRoom ReadS3disRoom(const fs::path& room_dir) {
                     static_cast<std::int64_t>(out.objects.size()));
   for (S3disObject& o : out.objects) {
     o.first = cloud.points.size();
-    ParseS3disPoints(ReadTextFile(annotations / o.file), (annotations / o.file).string(), &cloud.points);
+    // A file symlinked out of the room is refused, as every dataset path is (docs/formats.md).
+    const fs::path path = ResolveInside(annotations, o.file, room);
+    ParseS3disPoints(ReadTextFile(path), path.string(), &cloud.points);
     o.count = cloud.points.size() - o.first;
     cloud.label.resize(cloud.points.size(), o.label);
     cloud.instance.resize(cloud.points.size(), o.instance);

@@ -128,6 +128,9 @@ TEST(S3dis, FoldersThatAreNotRoomsAreRefusedClearly) {
   EXPECT_NE(ErrorOf(room).find("wall.txt: an annotation file name must be <class>_<k>.txt"), std::string::npos)
       << ErrorOf(room);
   fs::remove(room / "Annotations" / "wall.txt");
+  fs::create_symlink("/etc/passwd", room / "Annotations" / "clutter_9.txt");
+  EXPECT_NE(ErrorOf(room).find("escapes the dataset folder"), std::string::npos) << ErrorOf(room);
+  fs::remove(room / "Annotations" / "clutter_9.txt");
   // Other files (an editor's backup, a hidden file) are left out.
   std::ofstream(room / "Annotations" / "notes.md") << "x";
   std::ofstream(room / "Annotations" / ".DS_Store") << "x";

@@ -96,6 +96,22 @@ TEST(SegmentCli, EveryOptionIsReachableAndBadOnesFailInOneLine) {
   EXPECT_EQ(options["csf"]["rigidness"], 2);
   EXPECT_EQ(options["csf"]["slope_smoothing"], false);
   EXPECT_EQ(options["voxel_size"], 0.15);
+
+  // Every field, nested ones included, takes --set (here its default, which must come back).
+  const test::CommandResult plain = test::RunMavis(args);
+  ASSERT_EQ(plain.exit_code, 0) << plain.err;
+  const nlohmann::json defaults = nlohmann::json::parse(plain.out).at("options");
+  std::string sets;
+  const nlohmann::json flat = defaults.flatten();
+  for (const auto& [pointer, value] : flat.items()) {
+    std::string key = pointer.substr(1);
+    std::replace(key.begin(), key.end(), '/', '.');
+    sets += " --set " + key + "=" + value.dump();
+  }
+  EXPECT_GT(flat.size(), 30u) << sets;  // 39 fields today (28 and csf's 11)
+  const test::CommandResult all = test::RunMavis(args + sets);
+  ASSERT_EQ(all.exit_code, 0) << all.err;
+  EXPECT_EQ(nlohmann::json::parse(all.out).at("options"), defaults);
   fs::remove_all(dir);
 }
 
