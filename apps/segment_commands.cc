@@ -79,7 +79,8 @@ void Setup(CLI::App& app) {
     std::replace(pointer.begin(), pointer.end(), '.', '/');
     const nlohmann::json& value = defaults.at(nlohmann::json::json_pointer(pointer));
     CLI::Option* option = cmd->add_option(f.flag, c->flags[f.flag], std::string(f.help) + " (--set " + f.key + ")")
-                              ->default_str(value.dump());
+                              ->default_str(value.dump())
+                              ->type_name(value.is_number_integer() ? "INT" : "FLOAT");
     if (std::string_view(f.flag) == "--rigidness") option->check(InRange(1, 3));
   }
   cmd->callback([c] {
