@@ -168,6 +168,7 @@ void WriteSite(const fs::path& dir, const Site& site) {
   }
   json["instances"] = nlohmann::json::array();
   for (const SiteInstance& inst : site.instances) json["instances"].push_back(InstanceToJson(inst));
+  if (!site.features.empty()) json["features"] = site.features;
   WriteFileAtomic(staging.path() / "site.json", json.dump(1) + "\n");
   staging.Commit();
 }
@@ -216,6 +217,11 @@ Site ReadSite(const fs::path& dir) {
     MAVIS_CHECK_INPUT(inst.id >= 0, "{}: key 'id' must be >= 0, got {}", iwhere, inst.id);
     MAVIS_CHECK_INPUT(ids.emplace(inst.id, inst.label).second, "{}: duplicate instance id {}", iwhere, inst.id);
     site.instances.push_back(inst);
+  }
+
+  if (json.contains("features")) {
+    MAVIS_CHECK_INPUT(json["features"].is_array(), "{}: key 'features' must be an array", where);
+    site.features = json["features"];
   }
 
   const fs::path ply_path = dir / "mesh.ply";

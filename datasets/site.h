@@ -61,6 +61,10 @@ struct Site {
   SiteMesh mesh;
   std::vector<Material> materials;
   std::vector<SiteInstance> instances;
+  // What the generator built, for tests and benchmarks to find each case (site.json
+  // "features", optional): [{"kind": "window"|"door"|"partition"|"pilaster"|"platform"|...,
+  // "instance": id or -1, "bbox_min", "bbox_max"}]. Free-form otherwise; never needed to fly.
+  nlohmann::json features = nlohmann::json::array();
 };
 
 // The JSON form used in site.json and in the segment stage's instances.json:

@@ -3,7 +3,9 @@
 #include "datasets/site_generator.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <optional>
 #include <random>
@@ -164,14 +166,25 @@ class Builder {
     }
   }
 
-  // A ramp on the floor over [x0, x1] x [y0, y1] rising to `height` at x1 (or at x0 if `down`).
-  void Ramp(double x0, double x1, double y0, double y1, double height, const Style& s) {
-    const Vector3d A(x0, y0, 0), B(x1, y0, 0), C(x1, y1, 0), D(x0, y1, 0), E(x1, y0, height), F(x1, y1, height);
-    Quad(A, D, C, B, s);
-    Quad(A, E, F, D, s);
-    Quad(B, C, F, E, s);
-    Triangle(A, B, E, s);
-    Triangle(D, F, C, s);
+  // A ramp on the floor over [x0, x1] x [y0, y1] rising to `height` at x1 (at x0 if `high_at_x0`).
+  void Ramp(double x0, double x1, double y0, double y1, double height, const Style& s, bool high_at_x0 = false) {
+    // The mirrored ramp is the same solid reflected in x, so every face's winding flips too.
+    auto at = [&](double x, double y, double z) { return Vector3d(high_at_x0 ? x0 + x1 - x : x, y, z); };
+    const Vector3d A = at(x0, y0, 0), B = at(x1, y0, 0), C = at(x1, y1, 0), D = at(x0, y1, 0), E = at(x1, y0, height),
+                   F = at(x1, y1, height);
+    auto quad = [&](const Vector3d& p0, const Vector3d& p1, const Vector3d& p2, const Vector3d& p3) {
+      if (high_at_x0) Quad(p0, p3, p2, p1, s);
+      else Quad(p0, p1, p2, p3, s);
+    };
+    auto triangle = [&](const Vector3d& p0, const Vector3d& p1, const Vector3d& p2) {
+      if (high_at_x0) Triangle(p0, p2, p1, s);
+      else Triangle(p0, p1, p2, s);
+    };
+    quad(A, D, C, B);
+    quad(A, E, F, D);
+    quad(B, C, F, E);
+    triangle(A, B, E);
+    triangle(D, F, C);
   }
 
   // An instance's record; bbox is filled in by Finish() from its faces.
@@ -244,11 +257,20 @@ class Builder {
 constexpr double kSlab = 0.3;   // floor and roof slab thickness below/above the inner box
 constexpr double kOuter = 0.3;  // outer wall thickness outside the inner box
 
+// An opening through a wall: a door (sill 0) or a window.
 struct Door {
-  double at;      // centre along the wall from its start, metres
+  double at;        // centre along the wall from its start, metres
   double width;
-  double height;
+  double height;    // of the opening
+  double sill = 0;  // bottom of the opening above the wall's foot
 };
+
+// A full-height recess in a wall's free face (a niche): the wall is `depth` thinner there.
+struct Recess {
+  double at = 0, width = 0, depth = 0;
+};
+
+enum class ColumnShape { kRectangular, kRound, kH };
 
 // Lays out one preset; structures first (they claim footprints), clutter after.
 class Layout {
@@ -286,36 +308,50 @@ class Layout {
   }
 
   // A wall along the segment start -> end (its centre line), `normal_side` +1 or -1 picks the
-  // free side (left of the direction for +1). Doors cut full openings with a lintel above.
+  // free side (left of the direction for +1). Doors and windows cut openings with a lintel
+  // above (and a parapet below a window); a recess thins the wall from the free side.
   int Wall(const Vector2d& start, const Vector2d& end, double thickness, double z0, double z1, int material,
-           int normal_side, const std::vector<Door>& doors = {}) {
+           int normal_side, const std::vector<Door>& doors = {}, const Recess& recess = {}) {
     const int id = kFirstWallInstance + walls_++;
     const Style s{static_cast<std::uint8_t>(Label::kWall), id, material};
     const Vector2d dir = (end - start).normalized();
+    const Vector2d normal = Vector2d(-dir.y(), dir.x()) * normal_side;
     const double length = (end - start).norm(), yaw = std::atan2(dir.y(), dir.x());
     std::vector<Door> sorted = doors;
     std::sort(sorted.begin(), sorted.end(), [](const Door& a, const Door& b) { return a.at < b.at; });
-    double from = 0;
-    auto piece = [&](double a, double b, double za, double zb) {
+    auto box = [&](double a, double b, double za, double zb) {
       if (b - a < 1e-3 || zb - za < 1e-3) return;
       b_.Box(start + dir * (a + b) / 2, za, zb, Vector2d(b - a, thickness), yaw, s);
     };
+    // Full-height stretches: split at the recess, whose box is set back from the free face.
+    auto piece = [&](double a, double b) {
+      const double ra = recess.at - recess.width / 2, rb = recess.at + recess.width / 2;
+      if (recess.width <= 0 || rb <= a || ra >= b) return box(a, b, z0, z1);
+      box(a, std::max(a, ra), z0, z1);
+      const double lo = std::max(a, ra), hi = std::min(b, rb);
+      b_.Box(start + dir * (lo + hi) / 2 - normal * recess.depth / 2, z0, z1,
+             Vector2d(hi - lo, thickness - recess.depth), yaw, s);
+      box(std::min(b, rb), b, z0, z1);
+    };
+    double from = 0;
     for (const Door& d : sorted) {
-      piece(from, d.at - d.width / 2, z0, z1);
-      piece(d.at - d.width / 2, d.at + d.width / 2, z0 + d.height, z1);
+      piece(from, d.at - d.width / 2);
+      box(d.at - d.width / 2, d.at + d.width / 2, z0, z0 + d.sill);
+      box(d.at - d.width / 2, d.at + d.width / 2, z0 + d.sill + d.height, z1);
       from = d.at + d.width / 2;
     }
-    piece(from, length, z0, z1);
+    piece(from, length);
     SiteInstance inst;
     inst.id = id;
     inst.label = Label::kWall;
     const Vector2d mid = (start + end) / 2;
     inst.centre = Vector3d(mid.x(), mid.y(), (z0 + z1) / 2);
-    inst.normal = Vector3d(-dir.y(), dir.x(), 0) * normal_side;
+    inst.normal = Vector3d(normal.x(), normal.y(), 0);
     inst.yaw = yaw;
     inst.size = Vector3d(length, thickness, z1 - z0);
     b_.Instance(inst);
     Claim(start, end, thickness);
+    wall_lines_.push_back({start, end, thickness});
     return id;
   }
 
@@ -329,18 +365,29 @@ class Layout {
   }
 
   // A column from floor to roof; numbered columns get their own material with "C-n" painted.
+  // An H-section (a steel column) has flanges across y and a web along it.
   int Column(const Vector2d& c, const Vector2d& size, bool round) {
+    return Column(c, size, round ? ColumnShape::kRound : ColumnShape::kRectangular);
+  }
+  int Column(const Vector2d& c, const Vector2d& size, ColumnShape shape) {
     const int number = ++columns_;
     const int id = kFirstColumnInstance + number - 1;
     const int material = b_.Material(MaterialKind::kColumn, fmt::format("column_{:02d}", number),
                                      fmt::format("C-{:02d}", number));
     const Style s{static_cast<std::uint8_t>(Label::kColumn), id, material};
     const double z0 = site_.bounds_min.z(), z1 = site_.bounds_max.z();
+    const bool round = shape == ColumnShape::kRound;
     if (round) {
       // u0 puts the painted number facing -y (towards the camera of a typical approach).
       const double r = size.x() / 2;
       b_.Cylinder(Vector3d(c.x(), c.y(), z0), Vector3d(c.x(), c.y(), z1), r, 28, s,
                   kColumnLabelU - r * 1.5 * M_PI / b_.Mpt(s));
+    } else if (shape == ColumnShape::kH) {
+      const double flange = std::max(0.02, 0.08 * size.y()), web = std::max(0.015, 0.05 * size.x());
+      for (const double side : {-1.0, 1.0}) {
+        b_.Box(c + Vector2d(0, side * (size.y() - flange) / 2), z0, z1, {size.x(), flange}, 0, s, true);
+      }
+      b_.Box(c, z0, z1, {web, size.y() - 2 * flange}, 0, s, true);
     } else {
       b_.Box(c, z0, z1, size, 0, s, true);
     }
@@ -355,6 +402,32 @@ class Layout {
     const Vector2d h = Vector2d(inst.size.x(), inst.size.y()) / 2;
     columns_taken_.push_back({c - h, c + h});
     return id;
+  }
+
+  // Distance from `p` to the nearest face of a wall built so far (infinity when none).
+  double WallDistance(const Vector2d& p) const {
+    double best = std::numeric_limits<double>::infinity();
+    for (const WallLine& w : wall_lines_) {
+      const Vector2d d = w.end - w.start;
+      const double t = std::clamp((p - w.start).dot(d) / d.squaredNorm(), 0.0, 1.0);
+      best = std::min(best, (p - (w.start + t * d)).norm() - w.thickness / 2);
+    }
+    return best;
+  }
+  const std::vector<Footprint>& columns_taken() const { return columns_taken_; }
+  // Whether `p` is within `margin` of a claimed footprint.
+  bool Taken(const Vector2d& p, double margin) const {
+    const Footprint f{p, p};
+    return std::any_of(taken_.begin(), taken_.end(), [&](const Footprint& t) { return f.Overlaps(t, margin); });
+  }
+
+  // A record in site.json "features" (bbox filled from the instance when `instance` >= 0 and
+  // no box is given).
+  void Feature(const std::string& kind, int instance, const Vector3d& lo = Vector3d::Zero(),
+               const Vector3d& hi = Vector3d::Zero()) {
+    nlohmann::json f = {{"kind", kind}, {"instance", instance}};
+    if (lo != hi) f["bbox_min"] = {lo.x(), lo.y(), lo.z()}, f["bbox_max"] = {hi.x(), hi.y(), hi.z()};
+    site_.features.push_back(f);
   }
 
   void Claim(const Vector2d& a, const Vector2d& b, double thickness) {
@@ -520,8 +593,13 @@ class Layout {
   Builder b_;
   Rng rng_;
   Style ground_, roof_;
+  struct WallLine {
+    Vector2d start, end;
+    double thickness;
+  };
   int walls_ = 0, columns_ = 0;
   std::vector<Footprint> taken_, columns_taken_;
+  std::vector<WallLine> wall_lines_;
 };
 
 void SetBounds(Site& site, const Vector3d& lo, const Vector3d& hi) {
@@ -697,14 +775,333 @@ void Tunnel(Layout& L, Site& site) {
   }
 }
 
+// One side of the hall: its outer wall's start corner, direction and inward normal, and the
+// stretches along it (metres from the start) that something already uses.
+struct Side {
+  Vector2d a, dir, in;
+  double length;
+  std::vector<std::pair<double, double>> used;
+  bool Free(double lo, double hi, double margin) const {
+    if (lo < 0.8 || hi > length - 0.8) return false;
+    for (const auto& [u0, u1] : used) {
+      if (lo - margin < u1 && u0 < hi + margin) return false;
+    }
+    return true;
+  }
+  Vector2d At(double u, double depth) const { return a + dir * u + in * depth; }
+};
+
+// A building laid out differently on every seed (docs/sites.md "random").
+void Random(Layout& L, Site& site) {
+  Rng& rng = L.rng();
+  Builder& b = L.builder();
+  const double X = rng.Uniform(26, 40), Y = rng.Uniform(18, 28), H = rng.Uniform(3.8, 6.0);
+  SetBounds(site, {0, 0, 0}, {X, Y, H});
+  L.Shell();
+  const int concrete = L.WallMaterial(MaterialKind::kConcrete, "concrete");
+  const int painted = L.WallMaterial(MaterialKind::kPaintedWall, "painted_wall");
+  const int brick = L.WallMaterial(MaterialKind::kBrick, "brick");
+  // Sides counter-clockwise from the south, as OuterWall wants them (the hall on the left).
+  std::array<Side, 4> sides = {Side{{0, 0}, {1, 0}, {0, 1}, X, {}}, Side{{X, 0}, {0, 1}, {-1, 0}, Y, {}},
+                               Side{{X, Y}, {-1, 0}, {0, -1}, X, {}}, Side{{0, Y}, {0, -1}, {1, 0}, Y, {}}};
+  auto box3 = [](const Vector2d& lo, const Vector2d& hi, double z0, double z1) {
+    return std::pair{Vector3d(std::min(lo.x(), hi.x()), std::min(lo.y(), hi.y()), z0),
+                     Vector3d(std::max(lo.x(), hi.x()), std::max(lo.y(), hi.y()), z1)};
+  };
+  auto feature_box = [&](const std::string& kind, const Vector2d& lo, const Vector2d& hi, double z0, double z1) {
+    const auto [l, h] = box3(lo, hi, z0, z1);
+    L.Feature(kind, -1, l, h);
+  };
+
+  // A raised platform in one corner (a loading dock or stage), reached by a ramp or steps
+  // that run along the same outer wall into the hall.
+  const bool north = rng.Chance(0.5), east = rng.Chance(0.5);
+  Side& dock_side = sides[north ? 2 : 0];
+  {
+    const double w = rng.Uniform(4, 6.5), d = rng.Uniform(3, 4.5), h = rng.Uniform(0.6, 1.2);
+    const double x0 = east ? X - w : 0, y0 = north ? Y - d : 0;
+    b.Box({x0 + w / 2, y0 + d / 2}, 0, h, {w, d}, 0, L.ground());
+    feature_box("platform", {x0, y0}, {x0 + w, y0 + d}, 0, h);
+    const double run_w = rng.Uniform(1.5, 2.2), ry0 = north ? Y - run_w : 0;
+    double run = 0;
+    if (rng.Chance(0.5)) {
+      run = 6 * h;  // a 1:6 ramp
+      const double rx0 = east ? x0 - run : x0 + w;
+      b.Ramp(rx0, rx0 + run, ry0, ry0 + run_w, h, L.ground(), !east);
+      feature_box("ramp", {rx0, ry0}, {rx0 + run, ry0 + run_w}, 0, h);
+    } else {
+      const int steps = static_cast<int>(std::ceil(h / 0.18));
+      const double rise = h / steps, going = 0.3;
+      run = steps * going;
+      for (int k = 0; k < steps; ++k) {  // step k: k going away from the platform, k rises lower
+        const double cx = east ? x0 - (k + 0.5) * going : x0 + w + (k + 0.5) * going;
+        b.Box({cx, ry0 + run_w / 2}, 0, h - k * rise, {going, run_w}, 0, L.ground());
+      }
+      const double rx0 = east ? x0 - run : x0 + w;
+      feature_box("steps", {rx0, ry0}, {rx0 + run, ry0 + run_w}, 0, h);
+    }
+    const double lo = east ? x0 - run : 0, hi = east ? X : w + run;
+    L.Claim({{lo, y0 - 0.5}, {hi, y0 + d + 0.5}});
+    L.Claim({{lo - 0.5, north ? ry0 - 0.5 : 0}, {hi + 0.5, north ? Y : ry0 + run_w + 0.5}});
+    // Along the dock's side (u runs x -> 0 on the north side).
+    const double u0 = north ? X - hi : lo, u1 = north ? X - lo : hi;
+    dock_side.used.push_back({u0 - 0.5, u1 + 0.5});
+    // The corner's other wall: the east side runs along +y, the west side along -y.
+    Side& other = sides[east ? 1 : 3];
+    const double v0 = east ? y0 : Y - y0 - d;
+    other.used.push_back({v0 - 0.5, v0 + d + 0.5});
+  }
+
+  // Six zones, 3 x 2. The platform's corner zone holds only it; a partition with a door runs
+  // off the other long side in a middle zone; an L-shaped wall, a T-shaped wall and a
+  // free-standing wall with a recess go to three of the other four zones.
+  const double zw = X / 3, zh = Y / 2;
+  const int platform_zone = (east ? 2 : 0) + (north ? 3 : 0), partition_zone = 1 + (north ? 0 : 3);
+  {
+    Side& side = sides[north ? 0 : 2];
+    const double px = X / 2 + rng.Uniform(-zw / 4, zw / 4), length = rng.Uniform(0.45, 0.65) * Y;
+    const double t = rng.Uniform(0.15, 0.25);
+    const Vector2d start(px, north ? 0 : Y), end(px, north ? length : Y - length);
+    const double door = rng.Uniform(1.5, length - 1.5), dw = rng.Uniform(0.9, 1.2);
+    const int id = L.Wall(start, end, t, 0, H, painted, +1, {{door, dw, 2.1}});
+    L.Feature("partition", id);
+    const Vector2d dc = start + (end - start).normalized() * door;
+    feature_box("door", dc - Vector2d(t / 2, dw / 2), dc + Vector2d(t / 2, dw / 2), 0, 2.1);
+    const double u = north ? px : X - px;
+    side.used.push_back({u - 1.5, u + 1.5});
+  }
+  std::vector<int> zones;
+  for (int k = 0; k < 6; ++k) {
+    if (k != platform_zone && k != partition_zone) zones.push_back(k);
+  }
+  for (std::size_t k = zones.size(); k > 1; --k) std::swap(zones[k - 1], zones[rng.Int(0, static_cast<int>(k) - 1)]);
+  const std::array<std::string, 4> kinds = {"l_wall", "t_wall", "recess_wall", "open"};
+  auto zone_lo = [&](int z) { return Vector2d((z % 3) * zw, (z / 3) * zh); };
+  for (std::size_t k = 0; k < zones.size(); ++k) {
+    const std::string& kind = kinds[k];
+    if (kind == "open") continue;
+    const Vector2d lo = zone_lo(zones[k]) + Vector2d::Constant(1.2), hi = zone_lo(zones[k]) + Vector2d(zw, zh) - Vector2d::Constant(1.2);
+    const double span = std::min(zw, zh) - 2.4;
+    const double height = rng.Chance(0.5) ? H : rng.Uniform(2.4, std::min(3.5, H - 0.5));
+    const double t = rng.Uniform(0.2, 0.3);
+    const double yaw = rng.Int(0, 3) * M_PI / 2 + (rng.Chance(0.5) ? rng.Uniform(-0.5, 0.5) : 0.0);
+    const Vector2d a = Heading(yaw), n(-a.y(), a.x());
+    // Shrink until the structure's end points fit in its zone (the margin keeps passages open).
+    for (double scale = 1.0; scale > 0.3; scale *= 0.85) {
+      std::vector<std::pair<Vector2d, Vector2d>> lines;
+      Recess recess;
+      if (kind == "l_wall") {
+        const double la = scale * rng.Uniform(3, std::max(3.0, 0.75 * span)), lb = scale * rng.Uniform(2.5, std::max(2.5, 0.6 * span));
+        const Vector2d corner = (lo + hi) / 2 - (a * la + n * lb) / 2;
+        lines = {{corner, corner + a * la}, {corner + (a + n) * t / 2, corner + a * t / 2 + n * lb}};
+      } else if (kind == "t_wall") {
+        const double lc = scale * rng.Uniform(4, std::max(4.0, 0.9 * span)), ls = scale * rng.Uniform(2.5, std::max(2.5, 0.5 * span));
+        const Vector2d c = (lo + hi) / 2 - n * ls / 2, foot = c + a * lc * rng.Uniform(-0.2, 0.2);
+        lines = {{c - a * lc / 2, c + a * lc / 2}, {foot + n * t / 2, foot + n * (t / 2 + ls)}};
+      } else {
+        const double length = scale * rng.Uniform(4.5, std::max(4.5, 0.95 * span));
+        const Vector2d c = (lo + hi) / 2;
+        lines = {{c - a * length / 2, c + a * length / 2}};
+        recess.width = std::min(rng.Uniform(1.2, 2.0), length - 2.4);
+        recess.depth = rng.Uniform(0.1, 0.18);
+        recess.at = rng.Uniform(1.2 + recess.width / 2, length - 1.2 - recess.width / 2);
+      }
+      bool fits = true;
+      for (const auto& [p, q] : lines) {
+        for (const Vector2d& e : {p, q}) fits = fits && (e.array() >= lo.array()).all() && (e.array() <= hi.array()).all();
+        for (double f = 0; f <= 1; f += 0.05) fits = fits && !L.Taken(p + f * (q - p), 0.8);
+      }
+      if (!fits) continue;
+      const double thickness = kind == "recess_wall" ? rng.Uniform(0.3, 0.45) : t;
+      const int material = kind == "t_wall" ? brick : painted;
+      for (std::size_t w = 0; w < lines.size(); ++w) {
+        const int id = L.Wall(lines[w].first, lines[w].second, thickness, 0, height, material, w == 0 ? +1 : -1, {},
+                              w == 0 ? recess : Recess{});
+        L.Feature(kind, id);
+      }
+      break;
+    }
+  }
+
+  // Columns: 1-3 per zone (not the platform's), clear of walls and each other, the first
+  // three round, rectangular and H-section, then any.
+  std::vector<Vector2d> column_xy;
+  int placed = 0;
+  for (int z = 0; z < 6; ++z) {
+    if (z == platform_zone) continue;
+    const int count = rng.Int(1, 3);
+    for (int c = 0; c < count; ++c) {
+      const int pick = placed < 3 ? placed : rng.Int(0, 2);
+      const ColumnShape shape = pick == 0 ? ColumnShape::kRound : pick == 1 ? ColumnShape::kRectangular : ColumnShape::kH;
+      Vector2d size;
+      if (shape == ColumnShape::kRound) size = Vector2d::Constant(rng.Uniform(0.35, 0.8));
+      else if (shape == ColumnShape::kH) size = Vector2d(rng.Uniform(0.25, 0.4), rng.Uniform(0.25, 0.4));
+      else {
+        const double w = rng.Uniform(0.3, 0.9);
+        size = Vector2d(w, rng.Chance(0.5) ? w : std::clamp(w * rng.Uniform(0.5, 2.0), 0.3, 0.9));
+      }
+      const Vector2d lo = zone_lo(z) + Vector2d::Constant(1.5), hi = zone_lo(z) + Vector2d(zw, zh) - Vector2d::Constant(1.5);
+      for (int attempt = 0; attempt < 60; ++attempt) {
+        const Vector2d p(rng.Uniform(lo.x(), hi.x()), rng.Uniform(lo.y(), hi.y()));
+        bool free = L.WallDistance(p) > 1.3 + size.norm() / 2 && !L.Taken(p, 1.0 + size.norm() / 2);
+        for (const Vector2d& q : column_xy) free = free && (p - q).norm() > 3.0;
+        if (!free) continue;
+        const int id = L.Column(p, size, shape);
+        L.Feature(shape == ColumnShape::kRound ? "round_column" : shape == ColumnShape::kH ? "h_column" : "rectangular_column", id);
+        L.Claim({p - size / 2, p + size / 2});
+        column_xy.push_back(p);
+        ++placed;
+        break;
+      }
+    }
+  }
+
+  // Pilasters: 1-2 on outer walls, back face on the wall.
+  const int pilasters = rng.Int(1, 2);
+  for (int k = 0, attempt = 0; k < pilasters && attempt < 40; ++attempt) {
+    Side& side = sides[rng.Int(0, 3)];
+    const double w = rng.Uniform(0.4, 0.7), d = rng.Uniform(0.3, 0.6), u = rng.Uniform(2, side.length - 2);
+    if (!side.Free(u - w / 2, u + w / 2, 1.5)) continue;
+    const Vector2d c = side.At(u, d / 2);
+    if (L.WallDistance(c) < 2.0) continue;
+    const Vector2d size = std::abs(side.dir.x()) > 0.5 ? Vector2d(w, d) : Vector2d(d, w);
+    const int id = L.Column(c, size, ColumnShape::kRectangular);
+    L.Feature("pilaster", id);
+    L.Claim({c - size / 2 - Vector2d::Constant(0.3), c + size / 2 + Vector2d::Constant(0.3)});
+    column_xy.push_back(c);
+    side.used.push_back({u - w / 2, u + w / 2});
+    ++k;
+  }
+
+  // Openings in the outer walls: a door (or a wide vehicle door) on one side, windows on one
+  // or two others.
+  std::array<std::vector<Door>, 4> openings;
+  auto open = [&](int s, double width, double height, double sill, const std::string& kind) {
+    Side& side = sides[s];
+    for (int attempt = 0; attempt < 30; ++attempt) {
+      const double u = rng.Uniform(1 + width / 2, side.length - 1 - width / 2);
+      if (!side.Free(u - width / 2, u + width / 2, 0.6)) continue;
+      openings[s].push_back({u, width, height, sill});
+      side.used.push_back({u - width / 2, u + width / 2});
+      const Vector2d p = side.At(u, 0);
+      feature_box(kind, p - side.dir * width / 2 - side.in * kOuter, p + side.dir * width / 2, sill, sill + height);
+      return;
+    }
+  };
+  open(rng.Int(0, 3), rng.Uniform(1.0, 3.0), std::min(rng.Uniform(2.1, 3.5), H - 0.6), 0, "door");
+  const int first_window = rng.Int(0, 3), window_sides = rng.Int(1, 2);
+  for (int k = 0; k < window_sides; ++k) {
+    const int s = (first_window + 2 * k) % 4;
+    for (int w = rng.Int(1, 3); w > 0; --w) {
+      const double sill = rng.Uniform(0.9, 1.2);
+      open(s, rng.Uniform(1.0, 2.2), std::min(rng.Uniform(1.0, 1.6), H - sill - 0.5), sill, "window");
+    }
+  }
+
+  // Against the outer walls: boards (3 cm proud of the face), cabinets, a pipe run.
+  auto against = [&](double width, double depth, double margin) -> std::optional<std::pair<Side*, double>> {
+    for (int attempt = 0; attempt < 30; ++attempt) {
+      Side& side = sides[rng.Int(0, 3)];
+      const double u = rng.Uniform(1 + width / 2, side.length - 1 - width / 2);
+      if (!side.Free(u - width / 2, u + width / 2, margin) || L.WallDistance(side.At(u, depth)) < 0.3) continue;
+      side.used.push_back({u - width / 2, u + width / 2});
+      return std::pair{&side, u};
+    }
+    return std::nullopt;
+  };
+  for (int k = rng.Int(2, 4); k > 0; --k) {
+    const double width = rng.Uniform(1.0, 2.4), thick = rng.Uniform(0.02, 0.04), z0 = rng.Uniform(0.9, 1.2);
+    const double height = rng.Uniform(0.8, 1.2);
+    if (const auto at = against(width, thick, 0.3)) {
+      const Side& side = *at->first;
+      const Vector2d c = side.At(at->second, thick / 2);
+      b.Box(c, z0, z0 + height, {width, thick}, std::atan2(side.dir.y(), side.dir.x()),
+            L.Clutter(MaterialKind::kPaintedWall, "cabinet"));
+      feature_box("board", side.At(at->second - width / 2, 0), side.At(at->second + width / 2, thick), z0, z0 + height);
+    }
+  }
+  for (int k = rng.Int(1, 3); k > 0; --k) {
+    const double width = rng.Uniform(0.8, 1.6), depth = rng.Uniform(0.4, 0.6), height = rng.Uniform(1.8, 2.2);
+    if (const auto at = against(width, depth, 0.3)) {
+      const Side& side = *at->first;
+      const Vector2d c = side.At(at->second, depth / 2 + 0.02);
+      b.Box(c, 0, height, {width, depth}, std::atan2(side.dir.y(), side.dir.x()),
+            L.Clutter(MaterialKind::kMachine, "machine"));
+      L.Claim({c - Vector2d::Constant(width / 2 + 0.3), c + Vector2d::Constant(width / 2 + 0.3)});
+      feature_box("cabinet", side.At(at->second - width / 2, 0), side.At(at->second + width / 2, depth + 0.02), 0, height);
+    }
+  }
+  const int pipe_side = rng.Int(0, 3);
+  if (rng.Chance(0.6)) {
+    const Side& side = sides[pipe_side];
+    L.PipeRun(side.At(0.5, 0), side.At(side.length - 0.5, 0), side.in, 0.3, {{H - 0.5, 0.08}, {H - 0.85, 0.1}}, 4.0);
+  }
+
+  // Under the roof: a soffit (a lowered strip along an outer wall, roof) and beams across.
+  if (rng.Chance(0.7)) {
+    const double depth = rng.Uniform(0.4, std::min(0.8, H - 3.0)), width = rng.Uniform(1.2, 2.5);
+    for (int attempt = 0; attempt < 30; ++attempt) {
+      const int s = rng.Int(0, 3);
+      if (s == pipe_side) continue;
+      const Side& side = sides[s];
+      const double length = std::min(rng.Uniform(5, 10), side.length - 2), u = rng.Uniform(1 + length / 2, side.length - 1 - length / 2);
+      bool free = true;  // nothing may reach up into it
+      for (double du = -length / 2; du <= length / 2 + 1e-9; du += 0.25) {
+        for (double dv = 0; dv <= width + 0.3; dv += 0.25) free = free && L.WallDistance(side.At(u + du, dv)) > 0.3;
+      }
+      const auto [lo, hi] = box3(side.At(u - length / 2, 0), side.At(u + length / 2, width), H - depth, H);
+      for (const Footprint& f : L.columns_taken()) {
+        free = free && !Footprint{lo.head<2>(), hi.head<2>()}.Overlaps(f, 0.3);
+      }
+      if (!free) continue;
+      b.Box(side.At(u, width / 2), H - depth, H, {length, width}, std::atan2(side.dir.y(), side.dir.x()), L.roof());
+      L.Feature("soffit", -1, lo, hi);
+      break;
+    }
+  }
+  if (rng.Chance(0.5)) {
+    for (int k = rng.Int(2, 3); k > 0; --k) {
+      const double x = rng.Uniform(2, X - 2), depth = rng.Uniform(0.3, std::min(0.5, H - 3.2));
+      b.Box({x, Y / 2}, H - depth, H, {0.3, Y}, 0, L.roof());
+      feature_box("beam", {x - 0.15, 0}, {x + 0.15, Y}, H - depth, H);
+    }
+  }
+
+  // Clutter: a pallet touching a column, more pallets, a scissor lift.
+  if (!column_xy.empty()) {
+    const SiteInstance* column = nullptr;
+    for (const SiteInstance& inst : site.instances) {
+      if (inst.label == Label::kColumn && !column) column = &inst;
+    }
+    const Vector2d c = column->centre.head<2>();
+    const double yaw = rng.Int(0, 3) * M_PI / 2;
+    const Vector2d dir = Heading(yaw);
+    const double reach = std::abs(dir.x()) * column->size.x() / 2 + std::abs(dir.y()) * column->size.y() / 2;
+    const Vector2d p = c + dir * (reach + 0.62);
+    if (L.WallDistance(p) > 1.0) {
+      L.BoxStack(p, yaw);
+      feature_box("clutter_at_column", p - Vector2d::Constant(0.6), p + Vector2d::Constant(0.6), 0, 1.0);
+      L.Feature("column_in_clutter", column->id);
+    }
+  }
+  const Vector2d lo(0.5, 0.5), hi(X - 0.5, Y - 0.5);
+  for (int k = rng.Int(3, 6); k > 0; --k) {
+    if (const auto c = L.Place(1.3, 1.3, lo, hi, 0.8)) L.BoxStack(*c, rng.Uniform(-0.3, 0.3));
+  }
+  if (rng.Chance(0.5)) {
+    if (const auto c = L.Place(2.8, 2.8, lo, hi, 1.0)) L.ScissorLift(*c, rng.Uniform(0, M_PI));
+  }
+  for (int s = 0; s < 4; ++s) L.OuterWall(sides[s].a, sides[s].a + sides[s].dir * sides[s].length, concrete, openings[s]);
+}
+
 }  // namespace
 
-std::vector<std::string> SitePresets() { return {"paper", "tunnel", "small"}; }
+std::vector<std::string> SitePresets() { return {"paper", "tunnel", "small", "random"}; }
 
 void SiteOptions::Check() const {
   const auto presets = SitePresets();
   MAVIS_CHECK_INPUT(std::find(presets.begin(), presets.end(), preset) != presets.end(),
-                    "site options: preset '{}' is unknown (expected paper, tunnel or small)", preset);
+                    "site options: preset '{}' is unknown (expected paper, tunnel, small or random)", preset);
   MAVIS_CHECK_INPUT(texture_size >= 64 && texture_size <= 4096 && (texture_size & (texture_size - 1)) == 0,
                     "site options: texture_size {} must be a power of two in 64..4096", texture_size);
   MAVIS_CHECK_INPUT(std::isfinite(max_face_size) && max_face_size >= 0.5,
@@ -760,8 +1157,17 @@ Site GenerateSite(const SiteOptions& options) {
   Layout layout(site, options);
   if (options.preset == "paper") Paper(layout, site);
   else if (options.preset == "tunnel") Tunnel(layout, site);
+  else if (options.preset == "random") Random(layout, site);
   else Small(layout, site);
   layout.builder().Finish();
+  for (nlohmann::json& f : site.features) {  // instance features take their instance's box
+    if (f.contains("bbox_min")) continue;
+    for (const SiteInstance& inst : site.instances) {
+      if (inst.id != f["instance"].get<int>()) continue;
+      f["bbox_min"] = {inst.bbox_min.x(), inst.bbox_min.y(), inst.bbox_min.z()};
+      f["bbox_max"] = {inst.bbox_max.x(), inst.bbox_max.y(), inst.bbox_max.z()};
+    }
+  }
   return site;
 }
 

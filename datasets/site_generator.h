@@ -1,4 +1,4 @@
-// Builds the synthetic buildings (presets paper, tunnel, small) the simulator flies in.
+// Builds the synthetic buildings (presets paper, tunnel, small, random) the simulator flies in.
 #pragma once
 
 #include <string>
@@ -13,9 +13,11 @@ namespace mavis {
 
 struct SiteOptions {
   // "paper" (80 x 50 x 7 m hall, 27 columns), "tunnel" (100 m twin-cell utility tunnel),
-  // "small" (16 x 12 x 4 m bay, 4 columns: tests and the demo). See docs/sites.md.
+  // "small" (16 x 12 x 4 m bay, 4 columns: tests and the demo), "random" (a hall of another
+  // layout on every seed: perception development and its benchmark). See docs/sites.md.
   std::string preset = "small";
-  // Varies layout details (jitter, openings, clutter placement), never counts or dimensions.
+  // Varies layout details (jitter, openings, clutter placement), never counts or dimensions,
+  // except for `random`, whose seed picks the whole layout.
   int seed = 1;
   // Every wall gets near-featureless white paint (hard for reconstruction, as in the field).
   bool texture_poor_walls = false;

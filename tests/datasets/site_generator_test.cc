@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include "core/error.h"
+#include "datasets/mesh_sampling.h"
 
 namespace mavis {
 namespace {
@@ -223,6 +224,174 @@ TEST(SiteGenerator, BadOptionsNameTheField) {
     FAIL();
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("texture_size"), std::string::npos);
+  }
+}
+
+// The `random` preset: another hall on every seed, each holding every case perception must
+// handle (docs/sites.md), described in site.features.
+std::map<std::string, std::vector<nlohmann::json>> FeaturesByKind(const Site& site) {
+  std::map<std::string, std::vector<nlohmann::json>> f;
+  for (const nlohmann::json& j : site.features) f[j["kind"].get<std::string>()].push_back(j);
+  return f;
+}
+
+Eigen::Vector3d Corner(const nlohmann::json& f, const char* key) {
+  return Eigen::Vector3d(f[key][0].get<double>(), f[key][1].get<double>(), f[key][2].get<double>());
+}
+Eigen::Vector3d BoxMin(const nlohmann::json& f) { return Corner(f, "bbox_min"); }
+Eigen::Vector3d BoxMax(const nlohmann::json& f) { return Corner(f, "bbox_max"); }
+
+LabelledCloud Samples(const Site& site, double density = 200) {
+  MeshSamplingOptions o;
+  o.density = density;
+  return SampleSite(site, o);
+}
+
+TEST(SiteGeneratorRandom, EverySeedIsAnotherHallWithEveryCase) {
+  constexpr int kSeeds = 12;
+  std::set<std::vector<double>> sizes;
+  std::map<std::string, int> seeds_with;
+  for (int seed = 1; seed <= kSeeds; ++seed) {
+    const Site site = GenerateSite(Options("random", seed));
+    ExpectConsistent(site);
+    sizes.insert(std::vector<double>{site.bounds_max.x(), site.bounds_max.y(), site.bounds_max.z()});
+    const auto f = FeaturesByKind(site);
+    for (const auto& [kind, list] : f) seeds_with[kind] += !list.empty();
+    EXPECT_EQ(f.count("ramp") + f.count("steps"), 1u) << seed;
+    for (const SiteInstance& i : site.instances) {
+      if (i.label == Label::kColumn) EXPECT_GT(SignedVolume(site, i.id), 0) << "seed " << seed << " column " << i.id;
+    }
+    EXPECT_GE(CountByClass(site).at(Label::kColumn), 6) << seed;
+    EXPECT_GE(CountByClass(site).at(Label::kWall), 8) << seed;
+  }
+  EXPECT_EQ(sizes.size(), static_cast<std::size_t>(kSeeds));
+  for (const char* kind : {"platform", "partition", "door", "pilaster", "round_column", "rectangular_column",
+                           "h_column", "board", "cabinet"}) {
+    EXPECT_EQ(seeds_with[kind], kSeeds) << kind;
+  }
+  // Placed by rejection sampling, so a seed may miss one; most seeds have each.
+  for (const char* kind : {"window", "l_wall", "t_wall", "recess_wall", "soffit", "column_in_clutter"}) {
+    EXPECT_GE(seeds_with[kind], kSeeds / 2) << kind;
+  }
+  EXPECT_GE(seeds_with["ramp"], 2);
+  EXPECT_GE(seeds_with["steps"], 2);
+  const Site a = GenerateSite(Options("random", 5)), b = GenerateSite(Options("random", 5));
+  EXPECT_EQ(a.mesh.vertices, b.mesh.vertices);
+  EXPECT_EQ(a.mesh.faces, b.mesh.faces);
+  EXPECT_EQ(a.features, b.features);
+}
+
+// Free-standing columns keep an orbit's clearance from walls and from each other.
+TEST(SiteGeneratorRandom, ColumnsStandClearOfWallsAndEachOther) {
+  for (int seed = 1; seed <= 4; ++seed) {
+    const Site site = GenerateSite(Options("random", seed));
+    std::set<int> pilasters;
+    const auto features = FeaturesByKind(site);
+    for (const auto& p : features.at("pilaster")) pilasters.insert(p["instance"].get<int>());
+    const LabelledCloud cloud = Samples(site, 50);
+    std::vector<const SiteInstance*> columns;
+    for (const SiteInstance& i : site.instances) {
+      if (i.label == Label::kColumn && !pilasters.count(i.id)) columns.push_back(&i);
+    }
+    for (const SiteInstance* c : columns) {
+      const double radius = Eigen::Vector2d(c->size.x(), c->size.y()).norm() / 2;
+      double nearest = 1e9;
+      for (std::size_t k = 0; k < cloud.size(); ++k) {
+        if (cloud.label[k] == static_cast<int>(Label::kWall)) {
+          nearest = std::min(nearest, (cloud.points[k].head<2>().cast<double>() - c->centre.head<2>()).norm());
+        }
+      }
+      EXPECT_GT(nearest - radius, 1.0) << "seed " << seed << " column " << c->id;
+      for (const SiteInstance* d : columns) {
+        if (d != c) EXPECT_GT((c->centre - d->centre).norm(), 2.9) << "seed " << seed << " columns " << c->id << " " << d->id;
+      }
+    }
+  }
+}
+
+// A window is a hole through its wall, and the wall around it stays one instance.
+TEST(SiteGeneratorRandom, OpeningsAreOpenAndTheirWallIsOneInstance) {
+  int windows = 0;
+  for (int seed = 1; seed <= 4; ++seed) {
+    const Site site = GenerateSite(Options("random", seed));
+    const LabelledCloud cloud = Samples(site);
+    const auto features = FeaturesByKind(site);
+    if (!features.count("window")) continue;
+    for (const auto& w : features.at("window")) {
+      ++windows;
+      const Eigen::Vector3d lo = BoxMin(w), hi = BoxMax(w);
+      const bool along_x = hi.x() - lo.x() > hi.y() - lo.y();
+      const Eigen::Vector3d shrink(along_x ? 0.02 : -0.01, along_x ? -0.01 : 0.02, 0.02);
+      int inside = 0;
+      std::set<int> around;  // wall instances just left, right, below and above
+      std::map<int, int> sides;
+      for (std::size_t k = 0; k < cloud.size(); ++k) {
+        const Eigen::Vector3d p = cloud.points[k].cast<double>();
+        if ((p.array() > (lo + shrink).array()).all() && (p.array() < (hi - shrink).array()).all()) ++inside;
+        const Eigen::Vector3d grow = Eigen::Vector3d(along_x ? 0.4 : 0.02, along_x ? 0.02 : 0.4, 0.3);
+        if ((p.array() > (lo - grow).array()).all() && (p.array() < (hi + grow).array()).all() &&
+            cloud.label[k] == static_cast<int>(Label::kWall)) {
+          around.insert(cloud.instance[k]);
+          const double u = along_x ? p.x() : p.y(), ulo = along_x ? lo.x() : lo.y(), uhi = along_x ? hi.x() : hi.y();
+          sides[u < ulo ? 0 : u > uhi ? 1 : p.z() < lo.z() ? 2 : 3] += 1;
+        }
+      }
+      EXPECT_EQ(inside, 0) << "seed " << seed << ": points inside a window";
+      EXPECT_EQ(around.size(), 1u) << "seed " << seed;
+      EXPECT_EQ(sides.size(), 4u) << "seed " << seed << ": wall on every side of the window";
+    }
+  }
+  EXPECT_GE(windows, 3);
+}
+
+// Platforms, ramps and steps are ground at their own heights, soffits roof below the roof,
+// pilasters stand against an outer wall, and the clutter by a column touches it.
+TEST(SiteGeneratorRandom, CasesCarryTheirLabels) {
+  for (int seed = 1; seed <= 4; ++seed) {
+    const Site site = GenerateSite(Options("random", seed));
+    const LabelledCloud cloud = Samples(site);
+    auto labels_on = [&](const nlohmann::json& f, double z) {
+      std::map<int, int> n;
+      const Eigen::Vector3d lo = BoxMin(f), hi = BoxMax(f);
+      for (std::size_t k = 0; k < cloud.size(); ++k) {
+        const Eigen::Vector3d p = cloud.points[k].cast<double>();
+        if (p.x() > lo.x() + 0.05 && p.x() < hi.x() - 0.05 && p.y() > lo.y() + 0.05 && p.y() < hi.y() - 0.05 &&
+            std::abs(p.z() - z) < 1e-3) {
+          ++n[cloud.label[k]];
+        }
+      }
+      return n;
+    };
+    const auto f = FeaturesByKind(site);
+    for (const auto& p : f.at("platform")) {
+      const auto n = labels_on(p, BoxMax(p).z());
+      EXPECT_GT(n.count(1) ? n.at(1) : 0, 100) << seed;
+      EXPECT_EQ(n.size(), 1u) << seed << ": only ground on the platform";
+    }
+    for (const char* kind : {"soffit", "beam"}) {
+      if (!f.count(kind)) continue;
+      for (const auto& s : f.at(kind)) {
+        const auto n = labels_on(s, BoxMin(s).z());
+        EXPECT_GT(n.count(2) ? n.at(2) : 0, 10) << seed << " " << kind;
+      }
+    }
+    for (const auto& p : f.at("pilaster")) {
+      const Eigen::Vector3d lo = BoxMin(p), hi = BoxMax(p);
+      const double gap = std::min({lo.x() - site.bounds_min.x(), lo.y() - site.bounds_min.y(),
+                                   site.bounds_max.x() - hi.x(), site.bounds_max.y() - hi.y()});
+      EXPECT_NEAR(gap, 0.0, 1e-5) << seed;
+    }
+    if (f.count("clutter_at_column")) {
+      const auto& clutter = f.at("clutter_at_column")[0];
+      const int id = f.at("column_in_clutter")[0]["instance"];
+      for (const SiteInstance& c : site.instances) {
+        if (c.id != id) continue;
+        const Eigen::Vector2d gap = (BoxMin(clutter).head<2>() - c.bbox_max.head<2>())
+                                        .cwiseMax(c.bbox_min.head<2>() - BoxMax(clutter).head<2>())
+                                        .cwiseMax(0.0);
+        EXPECT_LT(gap.norm(), 0.05) << seed;
+      }
+    }
   }
 }
 
