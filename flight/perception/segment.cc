@@ -244,6 +244,8 @@ struct Wall {
   std::vector<int> voxels;
   double s_min, s_max, z_min, z_max;  // extent along the wall (s) and in height
   double d_min, d_max;                // signed distances to the plane (both faces of a wall)
+  bool two_faces = false;             // merged from two opposite faces (else one face seen)
+  double face_lo = 0, face_hi = 0;    // signed distances of the faces (medians either side of the middle)
 };
 
 Eigen::Vector3d AlongWall(const Eigen::Vector3d& n) {
@@ -263,6 +265,22 @@ void UpdateExtent(const std::vector<Eigen::Vector3f>& centre, Wall* wall) {
     wall->z_min = std::min(wall->z_min, double(centre[v].z()));
     wall->z_max = std::max(wall->z_max, double(centre[v].z()));
   }
+  // The faces: extremes are noise, absorbed corners, pipes and survey drift; medians are not.
+  const double mid = 0.5 * (wall->d_min + wall->d_max);
+  std::vector<double> lo, hi;
+  for (int v : wall->voxels) {
+    const double d = wall->plane.head<3>().dot(centre[v].cast<double>()) + wall->plane(3);
+    (!wall->two_faces || d < mid ? lo : hi).push_back(d);
+  }
+  wall->face_lo = lo.empty() ? mid : Quantile(lo, 0.5);
+  wall->face_hi = hi.empty() ? wall->face_lo : Quantile(hi, 0.5);
+}
+
+// Distance of a point at signed distance `d` from the wall's plane to the nearest face: one of
+// the two faces, or the plane when a single face was seen (the spread around it is noise).
+double FaceDistance(const Wall& w, double d) {
+  if (!w.two_faces) return std::abs(d);
+  return std::min(std::abs(d - w.face_lo), std::abs(d - w.face_hi));
 }
 
 class Segmenter {
@@ -278,6 +296,7 @@ class Segmenter {
   void MergeWalls();
   void AbsorbIntoWalls();
   void FindColumns(bool split);
+  bool InWallSlab(const Eigen::Vector3d& p) const;
   bool ColumnFromVoxels(const std::vector<int>& voxels);
   std::vector<std::vector<int>> Clusters(const std::vector<int>& voxels) const;
   std::vector<std::vector<int>> SplitByVerticalOccupancy(const std::vector<int>& voxels) const;
@@ -298,6 +317,25 @@ class Segmenter {
   Voxels vox_;
   std::vector<std::uint8_t> state_;
   std::vector<std::uint8_t> in_roof_band_;  // per voxel: within roof_band below the roof
+  // Floor seen from above, on a 2D grid: both sides of a wall with two faces are in the room.
+  struct FloorGrid {
+    Eigen::Vector2d origin = Eigen::Vector2d::Zero();
+    double cell = 0.3;
+    int cols = 0, rows = 0;
+    std::vector<std::uint8_t> seen;  // a ground point in the cell (BuildFloorGrid)
+    bool empty() const { return cols == 0; }
+    bool At(const Eigen::Vector2d& p) const {
+      const int c = static_cast<int>(std::floor((p.x() - origin.x()) / cell)), r = static_cast<int>(std::floor((p.y() - origin.y()) / cell));
+      return c >= 0 && r >= 0 && c < cols && r < rows && seen[static_cast<std::size_t>(r) * cols + c];
+    }
+  } floor_grid_;
+  // A grid over the ground points' extent (cells of 2 voxels, or coarser so that it holds at
+  // most 1e7 cells: bounded by the data, not by a stray point); empty without ground.
+  FloorGrid GroundGrid() const;
+  void BuildFloorGrid();
+  void RefitFace(Wall* w) const;
+  // Whether the room's floor lies on both sides of the slab [d0, d1] of plane `a` over [s0, s1].
+  bool FloorOnBothSides(const Eigen::Vector4d& a, double s0, double s1, double d0, double d1) const;
   std::vector<Wall> walls_;
   struct Column {
     std::vector<int> voxels;
@@ -493,7 +531,11 @@ bool Segmenter::ColumnFromVoxels(const std::vector<int>& voxels) {
   if ((hi - lo).head<2>().norm() > diagonal_limit) return false;
   const double floor_z = FloorZ(mean.x(), mean.y()), roof_z = RoofZ(mean.x(), mean.y());
   const double span = roof_z - floor_z;
-  if (span < o_.min_room_height || z_max - z_min < o_.column_min_height_ratio * span) return false;
+  // Clusters leave out the band under the roof: the ratio is of the height they can reach
+  // (in a 4 m hall a floor-to-roof column reaches only 79 % of the span below a 0.85 m band).
+  const double reach = span - (roof_found_ ? std::min(o_.roof_band, 0.5 * span) : 0.0);
+  if (span < o_.min_room_height || z_max - z_min < o_.column_min_height_ratio * reach) return false;
+  if (InWallSlab(mean)) return false;
   Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
   for (int v : voxels) {
     const Eigen::Vector3d d = vox_.centre[v].cast<double>() - mean;
@@ -525,6 +567,29 @@ bool Segmenter::ColumnFromVoxels(const std::vector<int>& voxels) {
   columns_.push_back(std::move(c));
   for (int v : voxels) state_[v] = kColumn;
   return true;
+}
+
+bool Segmenter::InWallSlab(const Eigen::Vector3d& p) const {
+  // The end of a free-standing wall and the jambs of its openings are narrow vertical faces
+  // inside the wall's slab, square to it (so not absorbed into it): not columns. A pilaster
+  // stands in front of the face, on the room's side. Of a wall seen from one side only, the
+  // room is where the floor is: behind the face are its thickness and door reveals.
+  const double front = 0.5 * o_.voxel_size, back = o_.wall_max_thickness;
+  for (const Wall& w : walls_) {
+    const Eigen::Vector3d n = w.plane.head<3>();
+    const double d = n.dot(p) + w.plane(3), s = AlongWall(n).dot(p);
+    if (s < w.s_min - 2 * o_.voxel_size || s > w.s_max + 2 * o_.voxel_size) continue;
+    double below = front, above = front;  // margins beyond face_lo and face_hi
+    if (!w.two_faces) {
+      const Eigen::Vector3d on = p - n * (d - w.face_lo);
+      const double reach = back + floor_grid_.cell;
+      const bool floor_above = floor_grid_.At((on + n * reach).head<2>()), floor_below = floor_grid_.At((on - n * reach).head<2>());
+      below = floor_below && !floor_above ? front : back;
+      above = floor_above && !floor_below ? front : back;
+    }
+    if (d >= w.face_lo - below && d <= w.face_hi + above) return true;
+  }
+  return false;
 }
 
 std::vector<std::vector<int>> Segmenter::SplitByVerticalOccupancy(const std::vector<int>& voxels) const {
@@ -602,7 +667,7 @@ void Segmenter::FindColumns(bool split) {
     const Eigen::Vector2d u(std::cos(s.yaw), std::sin(s.yaw)), w(-std::sin(s.yaw), std::cos(s.yaw));
     // Only faces (horizontal normals) on the outline: the beams crossing over the column are
     // flat underneath and their sides lie inside the column's outline.
-    const double near = 0.5 * o_.voxel_size;
+    const double near = o_.voxel_size;  // the outline of a survey map's column is a voxel thick (drift)
     for (std::size_t v = 0; v < state_.size(); ++v) {
       if (!in_roof_band_[v] || state_[v] == kColumn || state_[v] == kWall) continue;
       if (!vox_.normal[v].allFinite() || std::abs(vox_.normal[v].z()) > 0.5) continue;
@@ -698,10 +763,28 @@ void Segmenter::FindWalls() {
         low[static_cast<int>(std::floor(u.dot(vox_.centre[v].cast<double>()) / cell))].insert(
             static_cast<int>(std::floor(vox_.centre[v].z() / cell)));
       }
+      // A lintel over a tall door is occupied only in the band too, but a wall continues
+      // on both sides of it; a beam over a row of columns meets only narrow faces.
+      std::set<int> walled;
+      for (const auto& [k, rows] : low) {
+        if (rows.size() >= 2) walled.insert(k);
+      }
+      const int run = static_cast<int>(std::ceil(2.0 / cell)), span = static_cast<int>(std::ceil(5.0 / cell));
+      auto run_from = [&](int k, int step) {
+        int n = 0;
+        while (walled.count(k + step * n)) ++n;
+        return n;
+      };
+      auto lintel = [&](int k) {
+        const auto right = walled.upper_bound(k);
+        if (right == walled.end() || right == walled.begin()) return false;
+        const int left = *std::prev(right);
+        return *right - left <= span && run_from(left, -1) >= run && run_from(*right, +1) >= run;
+      };
       std::vector<int> kept;
       for (int v : inliers) {
-        const auto it = low.find(static_cast<int>(std::floor(u.dot(vox_.centre[v].cast<double>()) / cell)));
-        if (it != low.end() && it->second.size() >= 2) {
+        const int k = static_cast<int>(std::floor(u.dot(vox_.centre[v].cast<double>()) / cell));
+        if (walled.count(k) || lintel(k)) {
           kept.push_back(v);
         } else {
           state_[v] = kNotWall;
@@ -742,19 +825,85 @@ void Segmenter::FindWalls() {
   out_.timings["wall_planes_tried"] = round;
 }
 
+void Segmenter::RefitFace(Wall* w) const {
+  // One face seen: the plane through all of it, not through the piece that started it (survey
+  // drift bends a long face by centimetres), from voxels on it only (not pipes or absorbed
+  // corners), kept vertical as walls are.
+  for (int pass = 0; pass < 2; ++pass) {
+    std::vector<int> on;
+    for (int v : w->voxels) {
+      if (std::abs(w->plane.head<3>().dot(vox_.centre[v].cast<double>()) + w->plane(3)) < 2 * o_.plane_distance) on.push_back(v);
+    }
+    if (on.size() < 3) return;
+    const Eigen::Vector4d fit = FitPlane(vox_.centre, on);
+    const double norm = fit.head<2>().norm();
+    if (norm < 0.5) return;
+    const double nx = fit(0) / norm, ny = fit(1) / norm;
+    double offset = 0;
+    for (int v : on) offset -= nx * vox_.centre[v].x() + ny * vox_.centre[v].y();
+    w->plane = Eigen::Vector4d(nx, ny, 0, offset / static_cast<double>(on.size()));
+  }
+}
+
+Segmenter::FloorGrid Segmenter::GroundGrid() const {
+  FloorGrid g;
+  Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  const auto ground = static_cast<std::uint8_t>(Label::kGround);
+  for (std::size_t i = 0; i < points_.size(); ++i) {
+    if (out_.label[i] == ground) lo = lo.cwiseMin(points_[i].head<2>().cast<double>()), hi = hi.cwiseMax(points_[i].head<2>().cast<double>());
+  }
+  if (!(lo.array() <= hi.array()).all()) return g;
+  g.cell = std::max(2 * o_.voxel_size, std::sqrt((hi - lo).prod() / 1e7));
+  g.origin = lo;
+  g.cols = static_cast<int>((hi.x() - lo.x()) / g.cell) + 1, g.rows = static_cast<int>((hi.y() - lo.y()) / g.cell) + 1;
+  return g;
+}
+
+void Segmenter::BuildFloorGrid() {
+  FloorGrid& g = floor_grid_;
+  g = GroundGrid();
+  if (g.empty()) return;
+  g.seen.assign(static_cast<std::size_t>(g.cols) * g.rows, 0);
+  for (std::size_t i = 0; i < points_.size(); ++i) {
+    if (out_.label[i] != static_cast<std::uint8_t>(Label::kGround)) continue;
+    const int c = std::min(g.cols - 1, static_cast<int>((points_[i].x() - g.origin.x()) / g.cell));
+    const int r = std::min(g.rows - 1, static_cast<int>((points_[i].y() - g.origin.y()) / g.cell));
+    g.seen[static_cast<std::size_t>(r) * g.cols + c] = 1;
+  }
+}
+
+bool Segmenter::FloorOnBothSides(const Eigen::Vector4d& a, double s0, double s1, double d0, double d1) const {
+  const Eigen::Vector3d n = a.head<3>(), u = AlongWall(n);
+  const double margin = 2 * floor_grid_.cell;
+  int samples = 0, both = 0;
+  const int steps = std::max(1, static_cast<int>(std::ceil((s1 - s0) / 0.5)));
+  for (int k = 0; k <= steps; ++k) {
+    const Eigen::Vector3d on = u * (s0 + (s1 - s0) * k / steps) - n * a(3);
+    ++samples;
+    both += floor_grid_.At((on + n * (d0 - margin)).head<2>()) && floor_grid_.At((on + n * (d1 + margin)).head<2>());
+  }
+  return samples > 0 && 2 * both >= samples;
+}
+
 void Segmenter::MergeWalls() {
   // The two faces of one wall (and pieces of one face) become one instance.
   const int n = static_cast<int>(walls_.size());
   Dsu dsu(n);
+  std::vector<std::uint8_t> paired(n, 0), clutter(n, 0);
+  std::vector<Eigen::Vector3d> centre(n, Eigen::Vector3d::Zero());
   for (int i = 0; i < n; ++i) {
-    for (int j = i + 1; j < n; ++j) {
+    for (int v : walls_[i].voxels) centre[i] += vox_.centre[v].cast<double>();
+    centre[i] /= static_cast<double>(walls_[i].voxels.size());
+  }
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; ++j) {
       const Wall &a = walls_[i], &b = walls_[j];
       const Eigen::Vector3d na = a.plane.head<3>(), nb = b.plane.head<3>();
-      if (std::abs(na.dot(nb)) < Cos(5.0)) continue;
-      Eigen::Vector3d cb = Eigen::Vector3d::Zero();
-      for (int v : b.voxels) cb += vox_.centre[v].cast<double>();
-      cb /= static_cast<double>(b.voxels.size());
-      if (std::abs(na.dot(cb) + a.plane(3)) > o_.wall_max_thickness) continue;
+      // 10°: a plane RANSAC fits across a recess (front face on one side, the set-back face on
+      // the other) leans by atan(depth / width), ~6° for a 15 cm niche 1.5 m wide.
+      if (i == j || std::abs(na.dot(nb)) < Cos(10.0)) continue;
+      const bool parallel = std::abs(na.dot(nb)) >= Cos(5.0);
+      const double offset = std::abs(na.dot(centre[j]) + a.plane(3));
       const Eigen::Vector3d u = AlongWall(na);
       double bs_min = std::numeric_limits<double>::infinity(), bs_max = -bs_min;
       for (int v : b.voxels) {
@@ -762,34 +911,78 @@ void Segmenter::MergeWalls() {
         bs_min = std::min(bs_min, s), bs_max = std::max(bs_max, s);
       }
       const double overlap = std::min(a.s_max, bs_max) - std::max(a.s_min, bs_min);
-      const double z_overlap = std::min(a.z_max, b.z_max) - std::max(a.z_min, b.z_min);
-      if (overlap > 0.5 * std::min(a.s_max - a.s_min, bs_max - bs_min) && z_overlap > 0) {
-        dsu.Join(i, j);
+      // A low face standing just before a taller one, within its length, that does not reach
+      // the band under the roof is the front of a cabinet, a board or a machine against the wall.
+      const bool low = !roof_found_ || b.z_max < RoofZ(centre[j].x(), centre[j].y()) - o_.roof_band;
+      if (parallel && low && b.z_max < a.z_max - 0.5 && offset < 2 * o_.wall_max_thickness &&
+          overlap > 0.8 * (bs_max - bs_min)) {
+        clutter[j] = 1;
         continue;
       }
-      // Pieces of one face apart along the wall, the gap hidden behind another wall in front
-      // (a room built against an outer wall): one wall. An open gap (a passage) keeps them apart.
-      if (overlap >= 0 || z_overlap <= 0 || std::abs(na.dot(cb) + a.plane(3)) > 2 * o_.plane_distance) continue;
+      if (j < i) continue;
+      if (offset > o_.wall_max_thickness) continue;
+      const double z_overlap = std::min(a.z_max, b.z_max) - std::max(a.z_min, b.z_min);
+      // The two faces of one wall span the same heights; a cabinet's front or a pipe run before
+      // a wall does not.
+      const double height = std::max(a.z_max, b.z_max) - std::min(a.z_min, b.z_min);
+      const double tolerance = std::max(0.5, 0.15 * height);
+      const bool same_span = std::abs(a.z_max - b.z_max) < tolerance && std::abs(a.z_min - b.z_min) < tolerance;
+      if (overlap > 0.5 * std::min(a.s_max - a.s_min, bs_max - bs_min) && z_overlap > 0 && same_span) {
+        dsu.Join(i, j);
+        // Two faces when the room is on both sides; else one face seen twice (survey drift).
+        const double d_b = na.dot(centre[j]) + a.plane(3);
+        if (offset > o_.voxel_size &&
+            FloorOnBothSides(a.plane, std::max(a.s_min, bs_min), std::min(a.s_max, bs_max), std::min(0.0, d_b), std::max(0.0, d_b))) {
+          paired[i] = paired[j] = 1;
+        }
+        continue;
+      }
+      // Pieces of one face apart along the wall, the gap hidden behind another wall or a column
+      // in front (a room built against an outer wall, a pilaster): one wall.
+      if (!parallel || overlap >= 0 || z_overlap <= 0 || offset > 2 * o_.plane_distance) continue;
       const double gap_lo = std::min(a.s_max, bs_max), gap_hi = std::max(a.s_min, bs_min);
-      for (int k = 0; k < n; ++k) {
+      const double inside = na.dot(centroid_) + a.plane(3);
+      auto hides = [&](double s0, double s1, double front, double min_front) {
+        return std::min(s0, s1) <= gap_lo + o_.voxel_size && std::max(s0, s1) >= gap_hi - o_.voxel_size &&
+               front * inside > 0 && std::abs(front) > min_front && std::abs(front) < o_.wall_occluder_distance;
+      };
+      bool hidden = false;
+      for (int k = 0; k < n && !hidden; ++k) {
         if (k == i || k == j) continue;
         const Wall& c = walls_[k];
         const Eigen::Vector3d uc = AlongWall(c.plane.head<3>());
         const Eigen::Vector3d mid = uc * (0.5 * (c.s_min + c.s_max)) - c.plane.head<3>() * c.plane(3);
         const double s0 = u.dot(mid + uc * (0.5 * (c.s_max - c.s_min))), s1 = u.dot(mid - uc * (0.5 * (c.s_max - c.s_min)));
-        // In front: on the side of the map's centroid (the inside), within reach.
-        const double front = na.dot(mid) + a.plane(3), inside = na.dot(centroid_) + a.plane(3);
-        if (std::min(s0, s1) <= gap_lo + o_.voxel_size && std::max(s0, s1) >= gap_hi - o_.voxel_size &&
-            front * inside > 0 && std::abs(front) > o_.wall_max_thickness && std::abs(front) < o_.wall_occluder_distance) {
-          dsu.Join(i, j);
-          break;
-        }
+        const double front = na.dot(mid) + a.plane(3);
+        // Or the gap is a recess: a parallel face set back into the wall spans it.
+        const bool recess = std::abs(na.dot(c.plane.head<3>())) > Cos(5.0) && std::abs(front) < o_.wall_max_thickness &&
+                            std::min(s0, s1) <= gap_lo + o_.voxel_size && std::max(s0, s1) >= gap_hi - o_.voxel_size;
+        hidden = recess || hides(s0, s1, front, o_.wall_max_thickness);
       }
+      for (const Column& c : columns_) {
+        if (hidden) break;
+        const ColumnSection& cs = c.section;
+        const Eigen::Vector3d mid(cs.centre.x(), cs.centre.y(), 0.5 * (a.z_min + a.z_max));
+        const double half = cs.round ? 0.5 * cs.width
+                                     : 0.5 * (std::abs(std::cos(cs.yaw) * u.x() + std::sin(cs.yaw) * u.y()) * cs.width +
+                                              std::abs(-std::sin(cs.yaw) * u.x() + std::cos(cs.yaw) * u.y()) * cs.depth);
+        hidden = hides(u.dot(mid) - half, u.dot(mid) + half, na.dot(mid) + a.plane(3), 0.0);
+      }
+      // Or the gap is no passage: the room's floor is not seen on both sides of it (a door in
+      // an outer wall, a stretch the survey did not see). A passage keeps the pieces apart.
+      if (!hidden && gap_hi - gap_lo < o_.wall_occluder_distance) {
+        hidden = !FloorOnBothSides(a.plane, gap_lo, gap_hi, a.face_lo, a.face_hi);
+      }
+      if (hidden) dsu.Join(i, j);
     }
   }
   std::vector<Wall> merged;
   std::vector<int> slot(n, -1);
   for (int i = 0; i < n; ++i) {
+    if (clutter[i]) {
+      for (int v : walls_[i].voxels) state_[v] = kNotWall;
+      continue;
+    }
     const int r = dsu.Find(i);
     if (slot[r] < 0) {
       slot[r] = static_cast<int>(merged.size());
@@ -797,9 +990,13 @@ void Segmenter::MergeWalls() {
       merged.back().voxels.clear();
     }
     Wall& m = merged[slot[r]];
+    m.two_faces = m.two_faces || walls_[i].two_faces || paired[i];
     m.voxels.insert(m.voxels.end(), walls_[i].voxels.begin(), walls_[i].voxels.end());
   }
-  for (Wall& w : merged) UpdateExtent(vox_.centre, &w);
+  for (Wall& w : merged) {
+    if (!w.two_faces) RefitFace(&w);
+    UpdateExtent(vox_.centre, &w);
+  }
   walls_ = std::move(merged);
 }
 
@@ -814,7 +1011,7 @@ void Segmenter::AbsorbIntoWalls() {
       // Not faces square to the wall (a pilaster's sides, a crossing wall): they stay free.
       if (nv.allFinite() && std::abs(nv.z()) < 0.5 && std::abs(nv.cast<double>().dot(w.plane.head<3>())) < 0.5) continue;
       const double d = w.plane.head<3>().dot(p) + w.plane(3);
-      if (d < w.d_min - reach || d > w.d_max + reach) continue;
+      if (d < w.face_lo - reach || d > w.face_hi + reach) continue;
       const double s = AlongWall(w.plane.head<3>()).dot(p);
       if (s < w.s_min - o_.voxel_size || s > w.s_max + o_.voxel_size || p.z() < w.z_min - o_.voxel_size ||
           p.z() > w.z_max + o_.voxel_size) {
@@ -833,13 +1030,11 @@ void Segmenter::Risers(int ground_id) {
   if (!ground_found_) return;
   const std::size_t n = points_.size();
   const auto ground = static_cast<std::uint8_t>(Label::kGround);
-  Eigen::Vector2d lo = Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
-  for (std::size_t i = 0; i < n; ++i) {
-    if (out_.label[i] == ground) lo = lo.cwiseMin(points_[i].head<2>().cast<double>()), hi = hi.cwiseMax(points_[i].head<2>().cast<double>());
-  }
-  if (!(lo.array() <= hi.array()).all()) return;
-  const double cell = std::max(2 * o_.voxel_size, std::sqrt((hi - lo).prod() / 1e7));
-  const int w = static_cast<int>((hi.x() - lo.x()) / cell) + 1, h = static_cast<int>((hi.y() - lo.y()) / cell) + 1;
+  const FloorGrid grid = GroundGrid();
+  if (grid.empty()) return;
+  const Eigen::Vector2d lo = grid.origin;
+  const double cell = grid.cell;
+  const int w = grid.cols, h = grid.rows;
   const float inf = std::numeric_limits<float>::infinity();
   std::vector<float> z_min(static_cast<std::size_t>(w) * h, inf), z_max(z_min.size(), -inf);
   auto cell_of = [&](const Eigen::Vector3f& p, int* cx, int* cy) {
@@ -911,6 +1106,25 @@ void Segmenter::Finish() {
     axes.push_back(Eigen::Vector3d::Zero());
   }
 
+  // What hangs under the roof is roof where it is attached to it (beams, soffits: their sides
+  // rise to it), not where it hangs free (pipes, trays on brackets, lamps).
+  std::vector<std::uint8_t> attached(vox_.centre.size(), 0);
+  if (roof_found_) {
+    std::vector<int> band;
+    for (std::size_t v = 0; v < state_.size(); ++v) {
+      if (in_roof_band_[v] && state_[v] != kWall && state_[v] != kColumn) band.push_back(static_cast<int>(v));
+    }
+    auto touches = [&](int v) {
+      const Eigen::Vector3f& c = vox_.centre[v];
+      return RoofZ(c.x(), c.y()) - c.z() < 2 * o_.voxel_size;
+    };
+    for (int v : band) attached[v] = touches(v);  // fragments too small to cluster
+    for (const auto& cluster : Clusters(band)) {
+      const bool roof = std::any_of(cluster.begin(), cluster.end(), touches);
+      for (int v : cluster) attached[v] = roof;
+    }
+  }
+
   // Per point: its voxel's instance, except points closer to the floor or roof cloth than to
   // the wall face they were grouped with (corners), and beams under the roof.
   const auto ground = static_cast<std::uint8_t>(Label::kGround), roof = static_cast<std::uint8_t>(Label::kRoof);
@@ -927,11 +1141,11 @@ void Segmenter::Finish() {
         for (std::size_t k = 0; k < walls_.size(); ++k) {
           const Wall& w = walls_[k];
           const double d = w.plane.head<3>().dot(p) + w.plane(3);
-          if (d < w.d_min - o_.plane_distance || d > w.d_max + o_.plane_distance) continue;
+          if (d < w.face_lo - 2 * o_.plane_distance || d > w.face_hi + 2 * o_.plane_distance) continue;
           const double s = AlongWall(w.plane.head<3>()).dot(p);
-          if (s < w.s_min || s > w.s_max || p.z() < w.z_min - o_.voxel_size || p.z() > w.z_max + o_.voxel_size) continue;
-          const double face = d < w.d_min ? w.d_min - d : d > w.d_max ? d - w.d_max : std::min(d - w.d_min, w.d_max - d);
-          if (face < cloth) {
+          // The wall's lowest and highest voxels sit a voxel or two off the floor and roof.
+          if (s < w.s_min || s > w.s_max || p.z() < w.z_min - 2 * o_.voxel_size || p.z() > w.z_max + 2 * o_.voxel_size) continue;
+          if (FaceDistance(w, d) < cloth) {
             label = static_cast<std::uint8_t>(Label::kWall), instance = first_wall + static_cast<std::int32_t>(k);
             break;
           }
@@ -946,7 +1160,11 @@ void Segmenter::Finish() {
       if (id >= first_wall) {
         const Wall& w = walls_[id - first_wall];
         const double d = w.plane.head<3>().cast<float>().dot(points_[i]) + w.plane(3);
-        keep = d < w.d_min ? w.d_min - d : d > w.d_max ? d - w.d_max : std::min(d - w.d_min, w.d_max - d);
+        keep = FaceDistance(w, d);
+        // Away from its foot and head a wall's face is wall: where the cloth hangs on a wall
+        // (cells beyond the face hold only wall points) it would be close to the cloth.
+        const double z = points_[i].z();
+        if (z - w.z_min > 2 * o_.voxel_size && w.z_max - z > 2 * o_.voxel_size) keep = 0;
       }
       if (near_floor && ground_.distance[i] < keep) {
         label = ground, instance = ground_id;
@@ -954,7 +1172,7 @@ void Segmenter::Finish() {
         label = roof, instance = roof_id;
       } else if (id >= 0) {
         label = static_cast<std::uint8_t>(list[id].label), instance = id;
-      } else if (roof_found_ && roof_.distance[i] < o_.roof_band) {
+      } else if (roof_found_ && roof_.distance[i] < o_.roof_band && (v < 0 || attached[v])) {
         label = roof, instance = roof_id;
       }
     }
@@ -1013,6 +1231,7 @@ Segmentation Segmenter::Run() {
   auto t = Clock::now();
   GroundAndRoof();
   out_.timings["ground_roof"] = Since(t);
+  BuildFloorGrid();
   t = Clock::now();
   FindColumns(false);  // free-standing columns before the wall planes cut through them
   out_.timings["columns_free"] = Since(t);
@@ -1023,6 +1242,7 @@ Segmentation Segmenter::Run() {
   out_.timings["walls"] = Since(t);
   t = Clock::now();
   FindColumns(true);  // columns on walls (pilasters) and in clutter, with the walls removed
+  MergeWalls();        // again: pieces of a face apart behind a pilaster found just now
   out_.timings["columns_attached"] = Since(t);
   Finish();
   return std::move(out_);

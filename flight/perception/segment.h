@@ -94,10 +94,13 @@ Segmentation Segment(const SegmentOptions& options, const std::vector<Eigen::Vec
 nlohmann::json InstancesJson(const Segmentation& segmentation);
 
 // Ground/roof per-point precision, recall, F1; columns/walls one-to-one matches at IoU >= `min_iou`
-// (greedy by IoU) with instance precision, recall, F1; wall extraction ratio.
+// (greedy by IoU) with instance precision, recall, F1; wall extraction ratio. Truth instances
+// with fewer than `min_truth_points` points are not scored (listed as unobserved_truth_ids):
+// 200 points of a 5 cm survey map are about half a square metre of surface.
 nlohmann::json SegmentMetrics(const std::vector<std::uint8_t>& label, const std::vector<std::int32_t>& instance,
                               const std::vector<std::uint8_t>& true_label,
-                              const std::vector<std::int32_t>& true_instance, double min_iou = 0.5);
+                              const std::vector<std::int32_t>& true_instance, double min_iou = 0.5,
+                              std::int64_t min_truth_points = 200);
 
 // The stage: reads `map_ply`, writes out_dir/segments.ply, instances.json and, with a labelled
 // `truth_ply` (same points, same order), metrics.json. Returns the metrics (and timings).

@@ -67,7 +67,8 @@ void TruthForPoints(const std::vector<Eigen::Vector3f>& points, const LabelledCl
 
 nlohmann::json SegmentMetrics(const std::vector<std::uint8_t>& label, const std::vector<std::int32_t>& instance,
                               const std::vector<std::uint8_t>& true_label,
-                              const std::vector<std::int32_t>& true_instance, double min_iou) {
+                              const std::vector<std::int32_t>& true_instance, double min_iou,
+                              std::int64_t min_truth_points) {
   const std::size_t n = label.size();
   MAVIS_CHECK_INPUT(instance.size() == n && true_label.size() == n && true_instance.size() == n,
                     "segment metrics: {} labels, {} instances, {} true labels, {} true instances differ", n,
@@ -103,8 +104,19 @@ nlohmann::json SegmentMetrics(const std::vector<std::uint8_t>& label, const std:
       double iou, inter;
       std::int32_t p, t;
     };
+    // Truth instances the map hardly shows (the survey never saw them) cannot be found.
+    std::vector<std::int32_t> unobserved;
+    for (auto it = true_size.begin(); it != true_size.end();) {
+      if (it->second < static_cast<double>(min_truth_points)) {
+        unobserved.push_back(it->first);
+        it = true_size.erase(it);
+      } else {
+        ++it;
+      }
+    }
     std::vector<Pair> pairs;
     for (const auto& [key, inter] : both) {
+      if (!true_size.count(key.second)) continue;
       const double iou = inter / (pred_size[key.first] + true_size[key.second] - inter);
       if (iou >= min_iou) pairs.push_back({iou, inter, key.first, key.second});
     }
@@ -127,6 +139,7 @@ nlohmann::json SegmentMetrics(const std::vector<std::uint8_t>& label, const std:
       if (!matched_true.count(id)) missed.push_back(id);
     }
     j["missed_truth_ids"] = missed;
+    j["unobserved_truth_ids"] = unobserved;
     if (cls == Label::kWall) out["wall_extraction_ratio"] = true_points > 0 ? matched_points / true_points : 1.0;
     out[LabelName(cls)] = j;
   }

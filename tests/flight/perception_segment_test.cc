@@ -105,11 +105,18 @@ TEST(Segment, MetricsMatchOneToOne) {
   // Truth: two walls of 4 points; prediction merges them into one: IoU 0.5 with each, so one match.
   const std::vector<std::uint8_t> label(8, 3), truth_label(8, 3);
   const std::vector<std::int32_t> pred(8, 7), truth{1, 1, 1, 1, 2, 2, 2, 2};
-  const nlohmann::json m = SegmentMetrics(label, pred, truth_label, truth);
+  const nlohmann::json m = SegmentMetrics(label, pred, truth_label, truth, 0.5, 1);
   EXPECT_EQ(m["wall"]["matched"].get<int>(), 1);
   EXPECT_DOUBLE_EQ(m["wall"]["precision"].get<double>(), 1.0);
   EXPECT_DOUBLE_EQ(m["wall"]["recall"].get<double>(), 0.5);
   EXPECT_DOUBLE_EQ(m["wall_extraction_ratio"].get<double>(), 0.5);
+  // A truth instance the map hardly shows is not scored, and is listed.
+  const std::vector<std::int32_t> split{7, 7, 7, 7, 7, 7, 7, 8};
+  const std::vector<std::int32_t> truth_with_speck{1, 1, 1, 1, 1, 1, 1, 2};
+  const nlohmann::json u = SegmentMetrics(label, split, truth_label, truth_with_speck, 0.5, 2);
+  EXPECT_EQ(u["wall"]["truth"].get<int>(), 1);
+  EXPECT_DOUBLE_EQ(u["wall"]["recall"].get<double>(), 1.0);
+  EXPECT_EQ(u["wall"]["unobserved_truth_ids"], nlohmann::json::array({2}));
 }
 
 // Robustness: each a clear error or a sensible empty result, never a crash.
