@@ -6,7 +6,6 @@
 #include <ctime>
 #include <optional>
 #include <random>
-#include <unordered_set>
 
 #include <Eigen/SVD>
 #include <spdlog/spdlog.h>
@@ -15,11 +14,11 @@
 #include "capture/trajectory.h"
 #include "core/error.h"
 #include "core/fs.h"
-#include "core/voxel.h"
 #include "datasets/mesh_sampling.h"
 #include "datasets/point_cloud.h"
 #include "datasets/site.h"
 #include "flight/control/flight_sim.h"
+#include "flight/localization/online_estimator.h"
 
 namespace mavis {
 namespace {
@@ -32,82 +31,6 @@ Eigen::Vector3d RandomUnit(std::mt19937_64& rng) {
   do v = Eigen::Vector3d(normal(rng), normal(rng), normal(rng));
   while (v.norm() < 1e-6);
   return v.normalized();
-}
-
-Rigid3d Interpolate(const TimedPose& a, const TimedPose& b, double t) {
-  const double s = b.timestamp > a.timestamp ? std::clamp((t - a.timestamp) / (b.timestamp - a.timestamp), 0.0, 1.0) : 0.0;
-  return {a.pose.rotation.slerp(s, b.pose.rotation), a.pose.translation + s * (b.pose.translation - a.pose.translation)};
-}
-
-// Pose at t along time-ordered poses (linear in position, slerp in rotation, clamped at the ends).
-Rigid3d SampleAt(const std::vector<TimedPose>& poses, double t) {
-  const auto it = std::upper_bound(poses.begin(), poses.end(), t,
-                                   [](double value, const TimedPose& p) { return value < p.timestamp; });
-  if (it == poses.begin()) return poses.front().pose;
-  if (it == poses.end()) return poses.back().pose;
-  return Interpolate(*(it - 1), *it, t);
-}
-
-// IMU samples held piecewise linear in time; the filter steps at every sample time, each step
-// with the mean of the rate and force at its ends (trapezoid).
-class ImuStepper {
- public:
-  ImuStepper(const std::vector<ImuSample>& imu, Eskf& filter, double t0) : imu_(imu), filter_(filter), t_(t0) {
-    while (next_ < imu_.size() && imu_[next_].timestamp <= t_ + 1e-12) ++next_;
-  }
-  double time() const { return t_; }
-  double end_time() const { return imu_.back().timestamp; }
-
-  // Steps to t (≤ end_time()); calls on_step(time, at_sample) after every step.
-  template <typename Fn>
-  void To(double t, Fn&& on_step) {
-    while (t_ < t - 1e-12) {
-      const bool at_sample = next_ < imu_.size() && imu_[next_].timestamp <= t + 1e-12;
-      const double t_next = at_sample ? imu_[next_].timestamp : t;
-      ImuSample a = At(t_), b = At(t_next);
-      filter_.Propagate(0.5 * (a.gyro + b.gyro), 0.5 * (a.accel + b.accel), t_next - t_);
-      t_ = t_next;
-      if (at_sample) ++next_;
-      on_step(t_, at_sample);
-    }
-  }
-
- private:
-  ImuSample At(double t) const {
-    if (next_ == 0) return imu_.front();
-    if (next_ >= imu_.size()) return imu_.back();
-    const ImuSample& a = imu_[next_ - 1];
-    const ImuSample& b = imu_[next_];
-    const double s = std::clamp((t - a.timestamp) / (b.timestamp - a.timestamp), 0.0, 1.0);
-    return {t, a.accel + s * (b.accel - a.accel), a.gyro + s * (b.gyro - a.gyro)};
-  }
-
-  const std::vector<ImuSample>& imu_;
-  Eskf& filter_;
-  double t_;
-  std::size_t next_ = 0;
-};
-
-// One point per scan_voxel (first come), at least min_range away, then evenly strided.
-std::vector<std::size_t> ThinScan(const LidarFrame& frame, const LocalizationOptions& o) {
-  std::unordered_set<std::uint64_t> seen;
-  seen.reserve(frame.size());
-  std::vector<std::size_t> kept;
-  const float inv = static_cast<float>(1.0 / o.scan_voxel);
-  const float min_range2 = static_cast<float>(o.min_range * o.min_range);
-  for (std::size_t i = 0; i < frame.size(); ++i) {
-    const Eigen::Vector3f& p = frame.points[i];
-    if (!p.allFinite() || p.squaredNorm() < min_range2) continue;
-    const Eigen::Vector3f c = (p * inv).array().floor();
-    const std::uint64_t key = VoxelKey(std::int64_t(c.x()), std::int64_t(c.y()), std::int64_t(c.z()));
-    if (seen.insert(key).second) kept.push_back(i);
-  }
-  if (kept.size() > static_cast<std::size_t>(o.max_scan_points)) {
-    std::vector<std::size_t> strided(o.max_scan_points);
-    for (int k = 0; k < o.max_scan_points; ++k) strided[k] = kept[k * kept.size() / o.max_scan_points];
-    kept.swap(strided);
-  }
-  return kept;
 }
 
 Trajectory ToTrajectory(const std::vector<TimedPose>& poses) {
@@ -142,6 +65,18 @@ void LocalizationOptions::Check() const {
                     "localize options: every init_sigma_* must be > 0");
   MAVIS_CHECK_INPUT(map_density > 0, "localize options: map_density must be > 0, got {}", map_density);
   MAVIS_CHECK_INPUT(settle_seconds >= 0, "localize options: settle_seconds must be >= 0, got {}", settle_seconds);
+  MAVIS_CHECK_INPUT(fault_unmatched_seconds > 0, "localize options: fault_unmatched_seconds must be > 0, got {}",
+                    fault_unmatched_seconds);
+  MAVIS_CHECK_INPUT(fault_min_constraint >= 0 && fault_min_constraint < 1.0 / 3.0,
+                    "localize options: fault_min_constraint must be in [0, 1/3), got {}", fault_min_constraint);
+  MAVIS_CHECK_INPUT(fault_degenerate_scans >= 1, "localize options: fault_degenerate_scans must be >= 1, got {}",
+                    fault_degenerate_scans);
+  MAVIS_CHECK_INPUT(fault_position_sigma > 0 && fault_attitude_sigma_deg > 0,
+                    "localize options: fault_position_sigma and fault_attitude_sigma_deg must be > 0, got {} and {}",
+                    fault_position_sigma, fault_attitude_sigma_deg);
+  MAVIS_CHECK_INPUT(fault_correction_m > 0 && fault_correction_deg > 0,
+                    "localize options: fault_correction_m and fault_correction_deg must be > 0, got {} and {}",
+                    fault_correction_m, fault_correction_deg);
 }
 
 Matrix15d InitialCovariance(const LocalizationOptions& o) {
@@ -173,63 +108,33 @@ LocalizationResult Localize(const LocalizationOptions& options, const PlaneMap& 
   MAVIS_CHECK_INPUT(t0 >= imu.front().timestamp - 1e-9 && t0 < imu.back().timestamp,
                     "localize: start time {:.3f} s is outside the IMU data [{:.3f}, {:.3f}] s", t0,
                     imu.front().timestamp, imu.back().timestamp);
-  Eskf filter(options.eskf, initial, InitialCovariance(options));
-  ImuStepper stepper(imu, filter, t0);
+  OnlineEstimator estimator(options, map, body_from_lidar, t0, initial);
   LocalizationResult result;
   result.body.push_back({t0, initial.Pose()});
-  std::vector<TimedPose> within;  // propagated poses since the current scan's start (de-skewing)
-  auto record = [&](double t, bool at_sample) {
-    const Rigid3d pose = filter.state().Pose();
-    if (at_sample) result.body.push_back({t, pose});
-    within.push_back({t, pose});
+  std::size_t next = 0;  // IMU sample
+  auto propagate_to = [&](double t) {
+    for (; next < imu.size() && imu[next].timestamp <= t + 1e-12; ++next) {
+      const double before = estimator.time();
+      estimator.Propagate(imu[next]);
+      if (estimator.time() > before) result.body.push_back({estimator.time(), estimator.state().Pose()});
+    }
   };
   for (std::size_t k = 0; k < num_scans; ++k) {
     const LidarFrame frame = scan(k);
     if (progress) progress->Add();
-    if (frame.end_time <= stepper.time() || frame.end_time > stepper.end_time()) continue;
-    within.clear();
-    within.push_back({stepper.time(), filter.state().Pose()});
-    stepper.To(frame.end_time, record);
-    const std::vector<std::size_t> kept = ThinScan(frame, options);
-    // Every point in the body frame at the scan's end: body_end_from_body(t_i) · body_from_lidar · p.
-    const Rigid3d end_from_world = within.back().pose.Inverse();
-    std::vector<Eigen::Vector3d> points;
-    points.reserve(kept.size());
-    for (std::size_t i : kept) {
-      const Eigen::Vector3d in_body = body_from_lidar * frame.points[i].cast<double>();
-      if (!options.deskew || frame.times.size() != frame.size()) {
-        points.push_back(in_body);
-        continue;
-      }
-      points.push_back(end_from_world * (SampleAt(within, frame.times[i]) * in_body));
-    }
-    // Wide gate while the iterates still move (capture of an initial error), the tight one once an
-    // iterate moved less than narrow_step_m / narrow_step_deg: the final iterations are not biased
-    // by matches with the wrong surface.
-    bool first = true;
-    Rigid3d last;
-    const EskfUpdateStats stats = filter.Update(
-        [&](const Rigid3d& world_from_body) {
-          const bool settled = !first &&
-                               (world_from_body.translation - last.translation).norm() < options.narrow_step_m &&
-                               RotationAngleDeg(world_from_body.rotation, last.rotation) < options.narrow_step_deg;
-          first = false;
-          last = world_from_body;
-          MeasurementSystem sys =
-              map.Linearize(points, world_from_body, settled ? options.map.min_residual : options.map.max_residual);
-          sys.provisional = !settled;
-          return sys;
-        },
-        options.min_correspondences);
+    if (frame.end_time <= estimator.time() || frame.end_time > imu.back().timestamp) continue;
+    propagate_to(frame.end_time);
+    const EskfUpdateStats stats = estimator.Update(frame).eskf;
     result.updates.push_back(stats);
-    result.body_updates.push_back({frame.end_time, filter.state().Pose()});
+    result.body_updates.push_back({frame.end_time, estimator.state().Pose()});
     if (progress && stats.iterations > 0) {
       progress->SetStatus(fmt::format("pts {} rms {:.3f} m it {}", stats.correspondences, stats.rms_residual,
                                       stats.iterations));
     }
   }
-  stepper.To(stepper.end_time(), record);
-  result.final_state = filter.state();
+  propagate_to(imu.back().timestamp);
+  result.final_state = estimator.state();
+  if (!estimator.fault().empty()) result.fault = estimator.fault();
   return result;
 }
 
@@ -421,6 +326,7 @@ nlohmann::json RunLocalization(const LocalizationOptions& options, const fs::pat
       {"final_bias", {{"gyro", {result.final_state.gyro_bias.x(), result.final_state.gyro_bias.y(), result.final_state.gyro_bias.z()}},
                       {"accel", {result.final_state.accel_bias.x(), result.final_state.accel_bias.y(), result.final_state.accel_bias.z()}}}},
       {"options", options}};
+  if (!result.fault.empty()) metrics["fault"] = result.fault;
   if (!cams_gt.empty()) {
     metrics["cam"] = TrajectoryMetrics(cams_gt, cams);
     if (!cams_settled.empty()) metrics["cam_settled"] = TrajectoryMetrics(cams_gt_settled, cams_settled);

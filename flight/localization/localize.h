@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -43,6 +44,22 @@ struct LocalizationOptions {
   double map_density = 400.0;   // points per m² when the map is a site folder (its mesh is sampled)
   double settle_seconds = 2.0;  // metrics "settled" leave out this first stretch (convergence from the initial error)
   std::uint64_t seed = 0;
+  // Fault bounds of the online estimator (OnlineEstimator::fault): the first crossed is the reason.
+  // No scan updated the filter for this long (LiDAR dropout, a map that no longer matches): the
+  // IMU alone drifts by ½·δb_a·t², centimetres after a second or two with a converged bias.
+  double fault_unmatched_seconds = 1.5;
+  // Degenerate geometry: this many consecutive updates whose weakest translation is constrained by
+  // fewer than this share of the matches (a corridor along its axis, a single wall).
+  double fault_min_constraint = 0.02;
+  int fault_degenerate_scans = 10;
+  // 1σ of the position (m) or attitude (degrees) above these: the estimate has diverged. Above P₀'s
+  // init_sigma_m / init_sigma_deg, so a start within them is no fault.
+  double fault_position_sigma = 0.5;
+  double fault_attitude_sigma_deg = 10.0;
+  // One update moving the state by more (posterior ⊖ prior): the scan and the prediction disagree
+  // beyond the registration's capture range (tested from 0.3 m / 5°, converges from 1 m / 15°).
+  double fault_correction_m = 0.5;
+  double fault_correction_deg = 5.0;
 
   void Check() const;  // throws InputError naming the field
 };
@@ -54,13 +71,17 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(PlaneMapOptions, voxel, min_poin
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(LocalizationOptions, eskf, map, scan_voxel, max_scan_points, min_range,
                                                 min_correspondences, narrow_step_m, narrow_step_deg, deskew, init_error_m, init_error_deg, init_sigma_m,
                                                 init_sigma_deg, init_sigma_velocity, init_sigma_gyro_bias,
-                                                init_sigma_accel_bias, map_density, settle_seconds, seed)
+                                                init_sigma_accel_bias, map_density, settle_seconds, seed,
+                                                fault_unmatched_seconds, fault_min_constraint, fault_degenerate_scans,
+                                                fault_position_sigma, fault_attitude_sigma_deg, fault_correction_m,
+                                                fault_correction_deg)
 
 struct LocalizationResult {
   std::vector<TimedPose> body;          // world_from_body at every IMU sample: the causal estimate
   std::vector<TimedPose> body_updates;  // world_from_body right after each scan's update (scan end time)
   std::vector<EskfUpdateStats> updates; // per scan inside the IMU data (iterations 0: not updated)
   NominalState final_state;
+  std::string fault;                    // OnlineEstimator::fault at the end (empty: none)
 };
 
 // P₀ from the init_sigma_* options.

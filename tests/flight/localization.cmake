@@ -1,5 +1,7 @@
-# Localisation tests (flight/localization: ESKF, scan-to-map residuals, the filter on a simulated flight).
-mavis_test(flight_localization_test SOURCES localization_eskf_test.cc localization_filter_test.cc DEPS mavis_flight)
+# Localisation tests (flight/localization: ESKF, scan-to-map residuals, the filter on a simulated flight, the
+# online estimator and its faults).
+mavis_test(flight_localization_test SOURCES localization_eskf_test.cc localization_filter_test.cc localization_online_test.cc
+           DEPS mavis_flight)
 # VGICP (flight/localization/vgicp.h): Jacobian, recovery of known transforms, serial == parallel, bad options.
 mavis_test(flight_vgicp_test SOURCES localization_vgicp_test.cc DEPS mavis_flight)
 # Global relocalisation (flight/localization/relocalize.h): kidnapped poses in `small`, rejected scans, bad options.
