@@ -21,25 +21,13 @@
 #include "datasets/site.h"
 #include "datasets/tum.h"
 #include "flight/control/flight_sim.h"
+#include "flight/mission/mission.h"
 #include "flight/mission/plan_stage.h"
 
 namespace mavis {
 namespace {
 
 namespace fs = std::filesystem;
-
-double WrapAngle(double a) { return std::remainder(a, 2 * M_PI); }
-
-
-// One instance of plan.json with its scan path (camera poses of paths/<id>.tum).
-struct PlannedScan {
-  SiteInstance instance;
-  double distance = 0.0;
-  double h_min = 0.0, h_max = 0.0;  // its safe band (plan.json before version 3 of the stage: the global one)
-  ScanPath path;
-  Eigen::Vector3d transit_start = Eigen::Vector3d::Zero();
-  bool has_transit_start = false;
-};
 
 struct PlanFile {
   double h_min = 0.0, h_max = 0.0;
@@ -102,147 +90,6 @@ PlanFile ReadPlanFile(const fs::path& plan_dir, const Site& site) {
   }
   return plan;
 }
-
-// Distance from `p` to the nearest blocked voxel (metres, searched up to 0.5 m; 0 when `p` is blocked).
-double VoxelClearance(const VoxelMap& map, const Eigen::Vector3d& p) {
-  const double r = map.resolution();
-  const int k = static_cast<int>(std::ceil(0.5 / r));
-  double best = 0.5;
-  for (int x = -k; x <= k; ++x)
-    for (int y = -k; y <= k; ++y)
-      for (int z = -k; z <= k; ++z) {
-        const double d = r * std::sqrt(static_cast<double>(x * x + y * y + z * z));
-        if (d < best && map.Blocked(Eigen::Vector3d(p + r * Eigen::Vector3d(x, y, z)))) best = d;
-      }
-  return best;
-}
-
-// A rest-to-rest spline along the polyline `points` (collinear control points on each straight piece,
-// so the curve stays on the polyline), its Δt stretched until velocity, acceleration and jerk are
-// within the limits. The fallback for legs the optimiser fails on: short legs between points one voxel
-// from the inflation, where its curve grazes a corner the straight line misses.
-UniformBspline PolylineSpline(const std::vector<Eigen::Vector3d>& points, const TrajectoryOptions& o) {
-  const double spacing = 0.1;
-  std::vector<Eigen::Vector3d> q(3, points.front());
-  for (std::size_t i = 1; i < points.size(); ++i) {
-    const Eigen::Vector3d& a = points[i - 1];
-    const Eigen::Vector3d& b = points[i];
-    const int k = std::max(1, static_cast<int>(std::ceil((b - a).norm() / spacing)));
-    for (int j = 1; j <= k; ++j) q.push_back(a + (b - a) * (static_cast<double>(j) / k));
-    if (i + 1 < points.size()) q.push_back(b);  // a corner: the curve comes to rest on it
-  }
-  q.push_back(points.back());
-  q.push_back(points.back());
-  double dt = spacing / o.max_velocity;
-  for (int k = 0; k < 8; ++k) {
-    const Eigen::Vector3d m = UniformBspline(q, dt).MaxDerivatives();
-    const double ratio = std::max({m[0] / o.max_velocity, std::sqrt(m[1] / o.max_acceleration),
-                                   std::cbrt(m[2] / o.max_jerk)});
-    if (ratio <= 1.0) break;
-    dt *= ratio * 1.01;
-  }
-  return UniformBspline(q, dt);
-}
-
-// The yaw that points the camera at the instance from `p`: columns, the axis; walls, −normal.
-double FacingYaw(const SiteInstance& instance, const Eigen::Vector3d& p) {
-  if (instance.label == Label::kWall) return std::atan2(-instance.normal.y(), -instance.normal.x());
-  const Eigen::Vector2d d = instance.centre.head<2>() - p.head<2>();
-  return d.norm() > 1e-6 ? std::atan2(d.y(), d.x()) : 0.0;
-}
-
-// The closed loop: tracker and quadrotor stepped at the model's rate across all segments, the
-// reference and the flown body recorded at record_rate.
-class MissionSim {
- public:
-  MissionSim(const FlyOptions& o, const Eigen::Vector3d& start, double yaw)
-      : options_(o), quad_(o.quadrotor), tracker_(o.tracker), yaw_ref_(yaw), end_(start) {
-    quad_.Reset(start, yaw);
-    record_every_ = std::max(1, static_cast<int>(std::lround(o.quadrotor.rate / o.record_rate)));
-  }
-
-  double time() const { return step_ / options_.quadrotor.rate; }
-  const Eigen::Vector3d& end() const { return end_; }  // where the reference rests
-  const std::vector<double>& times() const { return times_; }
-  const std::vector<Rigid3d>& flown() const { return flown_; }
-  const std::vector<Rigid3d>& reference() const { return reference_; }
-  double max_speed() const { return max_speed_; }
-
-  // Flies `spline`, then hovers at its end until the yaw has turned to `desired_yaw` there
-  // (at most `max_settle` seconds, at least `min_settle`) and then `hold` seconds more.
-  void Fly(const UniformBspline& spline, const std::function<double(const Eigen::Vector3d&)>& desired_yaw,
-           double min_settle = 0.3, double max_settle = 6.0, double hold = 0.0) {
-    const double rate = options_.quadrotor.rate, duration = spline.Duration();
-    const double lead = options_.quadrotor.attitude_time_constant;
-    double settled = -1.0;  // when the yaw was reached at the end
-    for (int k = 0;; ++k) {
-      const double t = k / rate;
-      ReferenceState ref;
-      spline.Evaluate(std::min(t, duration), &ref.position, &ref.velocity, &ref.acceleration);
-      const double want = desired_yaw(ref.position);
-      const double turn = WrapAngle(want - yaw_ref_);
-      const double max_turn = options_.max_yaw_rate / rate;
-      yaw_ref_ = WrapAngle(yaw_ref_ + std::clamp(turn, -max_turn, max_turn));
-      ref.yaw = yaw_ref_;
-      if (settled < 0 && t > duration + min_settle && (std::abs(turn) < 1e-3 || t > duration + max_settle))
-        settled = t;
-      if (settled >= 0 && t >= settled + hold) break;
-      Eigen::Vector3d ff;
-      Eigen::Vector3d p_ahead;
-      spline.Evaluate(std::min(t + lead, duration), &p_ahead, nullptr, &ff);
-      if (step_ % record_every_ == 0) {
-        times_.push_back(time());
-        reference_.push_back(Rigid3d(ReferenceAttitude(ref, options_.quadrotor.gravity), ref.position));
-        flown_.push_back(Rigid3d(quad_.state().Attitude(), quad_.state().position));
-      }
-      quad_.Step(tracker_.Command(quad_.state(), ref, ff));
-      ++step_;
-      max_speed_ = std::max(max_speed_, quad_.state().velocity.norm());
-      end_ = ref.position;
-    }
-  }
-
- private:
-  const FlyOptions& options_;
-  Quadrotor quad_;
-  Tracker tracker_;
-  double yaw_ref_;
-  Eigen::Vector3d end_;
-  long step_ = 0;
-  int record_every_ = 1;
-  std::vector<double> times_;
-  std::vector<Rigid3d> flown_, reference_;
-  double max_speed_ = 0.0;
-};
-
-struct PlannerLog {
-  std::vector<double> ms;
-  int failures = 0, rebounds = 0;
-  int fallbacks = 0, unreachable = 0;  // failures flown as a polyline / with no route at all
-  void AddFallback(bool flown) { ++(flown ? fallbacks : unreachable); }
-  double max_velocity_ratio = 0.0, max_acceleration_ratio = 0.0;
-  void Add(bool ok, const TrajectoryStats& s, const TrajectoryOptions& o) {
-    ms.push_back(s.t_generate_ms + s.t_optimize_ms + s.t_astar_ms);
-    if (!ok) {
-      ++failures;
-      return;
-    }
-    rebounds += s.rebounds;
-    max_velocity_ratio = std::max(max_velocity_ratio, s.max_derivatives.x() / o.max_velocity);
-    max_acceleration_ratio = std::max(max_acceleration_ratio, s.max_derivatives.y() / o.max_acceleration);
-  }
-  nlohmann::json ToJson() const {
-    return {{"plans", ms.size()},
-            {"failures", failures},
-            {"fallbacks", fallbacks},
-            {"unreachable", unreachable},
-            {"median_ms", Quantile(ms, 0.5)},
-            {"max_ms", ms.empty() ? 0.0 : *std::max_element(ms.begin(), ms.end())},
-            {"rebounds", rebounds},
-            {"max_velocity_ratio", max_velocity_ratio},
-            {"max_acceleration_ratio", max_acceleration_ratio}};
-  }
-};
 
 // Surface samples of a column's sides or a wall's face towards `face` (site mesh faces of `instance`).
 struct SurfaceSamples {
@@ -464,200 +311,17 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   prior_points.reserve(prior.size());
   for (const auto& p : prior.points) prior_points.push_back(p.cast<double>());
   // LiDAR returns add what the prior map lacks (AddObstacles, after every frame).
-  VoxelMap world = PriorWorldModel(prior_points, 0.1, options.inflation);
-  VoxelMap task_map(world.resolution());
-
-  TrajectoryOptions transit_options = options.trajectory, scan_options = options.trajectory;
-  transit_options.max_velocity = options.transit_speed;
-  scan_options.max_velocity = options.scan_speed;
-  TrajectoryOptimizer transit_planner(transit_options), scan_planner(scan_options);
-  PlannerLog transit_log, scan_log;
-  AStar astar;
-
   LidarOptions lidar_options;
   lidar_options.seed = capture.seed;
   const Lidar lidar(site, lidar_options);
-  const Rigid3d body_from_lidar = BodyFromLidar();
   const Rigid3d body_from_cam = BodyFromForwardCamera();
 
-  const PlannedScan& first = *scans.front();
-  const Eigen::Vector3d start =
-      first.has_transit_start ? first.transit_start : first.path.waypoints.front().position;
-  MissionSim sim(options, start, FacingYaw(first.instance, start));
-  std::size_t lidar_frames_used = 0;
-
-  // LiDAR frames over the flown samples since `from`, one every `period` seconds (at most the
-  // sensor's rate), ray cast into the task map.
-  auto scan_lidar = [&](std::size_t from, double period) {
-    if (sim.times().size() < from + 2) return;
-    std::vector<double> t(sim.times().begin() + from, sim.times().end());
-    std::vector<Rigid3d> poses;
-    for (std::size_t i = from; i < sim.flown().size(); ++i) poses.push_back(sim.flown()[i] * body_from_lidar);
-    const Trajectory world_from_lidar(std::move(t), std::move(poses));
-    const double frame_period = 1.0 / lidar_options.frame_rate;
-    period = std::max(period, frame_period);
-    std::vector<Eigen::Vector3d> returns, hits;
-    for (double t0 = world_from_lidar.start_time(); t0 + frame_period <= world_from_lidar.end_time() + 1e-9;
-         t0 += period) {
-      const LidarFrame frame = lidar.Scan(world_from_lidar, t0);
-      returns.clear();
-      hits.clear();
-      const Eigen::Vector3d origin = world_from_lidar.Sample(t0 + frame_period / 2).translation;
-      for (std::size_t i = 0; i < frame.size(); i += options.lidar_ray_stride) {
-        returns.push_back(world_from_lidar.Sample(frame.times[i]) * frame.points[i].cast<double>());
-        if ((returns.back() - origin).norm() <= options.exploration.max_range) hits.push_back(returns.back());
-      }
-      UpdateTaskMap(&task_map, origin, returns, options.exploration);
-      world.AddObstacles(hits, options.inflation);
-      ++lidar_frames_used;
-    }
-  };
-  // Plan&MoveToGoal from where the reference rests: the optimised trajectory, else (the optimiser failed)
-  // the straight line when it is free, else the A* route (line-of-sight shortcut), as a rest-to-rest
-  // polyline at the planner's speed. False when there is no route at all. A failure is described in
-  // `failed` (a JSON array, optional) and counted in `log`.
-  auto plan_leg = [&](TrajectoryOptimizer& planner, const TrajectoryOptions& o, PlannerLog& log,
-                      const Eigen::Vector3d& goal, UniformBspline* spline, nlohmann::json* failed) {
-    TrajectoryStart s;
-    s.position = sim.end();
-    TrajectoryStats stats;
-    const bool ok = planner.PlanToGoal(world, s, goal, spline, &stats);
-    log.Add(ok, stats, o);
-    if (ok) return true;
-    std::vector<Eigen::Vector3d> line{s.position, goal};
-    const bool straight_blocked = world.SegmentBlocked(s.position, goal);
-    if (straight_blocked) {
-      const AStarResult route = astar.Search(world, s.position, goal);
-      line = route.found ? ShortcutPath(world, route.path) : std::vector<Eigen::Vector3d>{};
-    }
-    log.AddFallback(!line.empty());
-    if (failed) {
-      failed->push_back({{"from", {s.position.x(), s.position.y(), s.position.z()}},
-                         {"to", {goal.x(), goal.y(), goal.z()}},
-                         {"length", (goal - s.position).norm()},
-                         {"straight_blocked", straight_blocked},
-                         {"clearance_from", VoxelClearance(world, s.position)},
-                         {"clearance_to", VoxelClearance(world, goal)},
-                         {"rebounds", stats.rebounds},
-                         {"astar_expansions", stats.astar_expansions},
-                         {"fallback", !line.empty()}});
-      spdlog::debug("fly: optimiser failed on a leg: {}", failed->back().dump());
-    }
-    if (line.empty()) return false;
-    *spline = PolylineSpline(line, o);
-    return true;
-  };
-  // To `goal` at transit speed, facing `face` on the way; false when there is no route.
-  nlohmann::json transit_failures = nlohmann::json::array();
-  auto go_to = [&](const Eigen::Vector3d& goal, const SiteInstance& face, bool map_it) {
-    if ((goal - sim.end()).norm() < 0.05) return true;
-    UniformBspline spline;
-    if (!plan_leg(transit_planner, transit_options, transit_log, goal, &spline, &transit_failures)) return false;
-    const std::size_t from = sim.times().size();
-    sim.Fly(spline, [&face](const Eigen::Vector3d& p) { return FacingYaw(face, p); });
-    if (map_it) scan_lidar(from, 0.0);
-    return true;
-  };
-
-  std::vector<CaptureWindow> windows;
-  std::vector<std::pair<double, double>> scan_spans;
-  nlohmann::json instances_json = nlohmann::json::array();
-  Progress progress("fly", scans.size());
-  for (const PlannedScan* planned : scans) {
-    const SiteInstance& inst = planned->instance;
-    nlohmann::json ij = {{"id", inst.id}, {"class", LabelName(inst.label)}, {"D", planned->distance}};
-    // Check&Replan against the world model, then the transit to the scan entry (mapped).
-    ScanPath path = planned->path;
-    const std::size_t planned_waypoints = path.waypoints.size();
-    int moved = 0, dropped = 0;
-    const bool replan_ok = CheckAndReplan(world, &path, &astar, {}, &moved, &dropped);
-    ij["check_and_replan"] = {{"ok", replan_ok}, {"waypoints_planned", planned_waypoints},
-                              {"waypoints", path.waypoints.size()}, {"moved", moved}, {"dropped", dropped}};
-    if (path.waypoints.empty() || !go_to(path.waypoints.front().position, inst, true)) {
-      ij["scanned"] = false;
-      spdlog::warn("fly: instance {}: no way to its scan path, skipped", inst.id);
-      instances_json.push_back(ij);
-      progress.Add();
-      continue;
-    }
-    // Exploration (Alg. 2) on arrival: α of the instance's neighbourhood in the task map; while
-    // α < τ, fly the attempt's goals (a new height each attempt), then back to the entry.
-    const Eigen::AlignedBox3d region =
-        ExplorationRegion(inst, planned->distance, planned->h_min, planned->h_max, options.exploration);
-    double alpha = ExplorationRate(task_map, region);
-    const double alpha_on_arrival = alpha;
-    int attempts = 0, goals_flown = 0, goals_skipped = 0;
-    while (options.explore && alpha < options.exploration.tau && attempts < options.max_exploration_attempts) {
-      std::vector<Eigen::Vector3d> goals =
-          ExplorationGoals(inst, planned->distance, planned->h_min, planned->h_max, attempts, options.exploration);
-      ++attempts;
-      // Nearest goal first.
-      while (!goals.empty() && alpha < options.exploration.tau) {
-        auto it = std::min_element(goals.begin(), goals.end(), [&](const auto& a, const auto& b) {
-          return (a - sim.end()).squaredNorm() < (b - sim.end()).squaredNorm();
-        });
-        const Eigen::Vector3d goal = *it;
-        goals.erase(it);
-        if (world.Blocked(goal) || !go_to(goal, inst, true)) {
-          ++goals_skipped;
-          continue;
-        }
-        ++goals_flown;
-        alpha = ExplorationRate(task_map, region);
-      }
-    }
-    ij["exploration"] = {{"alpha_on_arrival", alpha_on_arrival}, {"alpha", alpha},
-                         {"explored", attempts > 0},         {"attempts", attempts},
-                         {"goals_flown", goals_flown},       {"goals_skipped", goals_skipped}};
-    if (!go_to(path.waypoints.front().position, inst, true)) {
-      ij["scanned"] = false;
-      spdlog::warn("fly: instance {}: no way back to its scan path after exploring, skipped", inst.id);
-      instances_json.push_back(ij);
-      progress.Add();
-      continue;
-    }
-    const double scan_begin = sim.time();
-    const std::size_t scan_first_sample = sim.times().size();
-    // Columns face the axis all along; walls fly each leg at the yaw of the waypoint it ends at, and a
-    // waypoint turned off the normal (a view behind clutter) is held for a frame period.
-    auto facing = [&inst](const Eigen::Vector3d& p) { return FacingYaw(inst, p); };
-    const double view_hold = 1.0 / capture.fps + 0.1;
-    // One Plan&MoveToGoal per leg, stopping at each waypoint: the optimiser has no term that
-    // holds a curve on intermediate waypoints, so one spline through a whole sweep shrinks it
-    // (its smoothness cost pulls the rows together) and loses coverage.
-    UniformBspline spline;
-    int legs_failed = 0;
-    nlohmann::json failed_legs = nlohmann::json::array();
-    for (std::size_t i = 1; i < path.waypoints.size(); ++i) {
-      const Eigen::Vector3d& w = path.waypoints[i].position;
-      std::function<double(const Eigen::Vector3d&)> yaw = facing;
-      double hold = 0.0;
-      if (inst.label == Label::kWall) {
-        const double want = path.waypoints[i].yaw;
-        yaw = [want](const Eigen::Vector3d&) { return want; };
-        if (std::abs(WrapAngle(want - FacingYaw(inst, w))) > 1e-2) hold = view_hold;
-      }
-      if (plan_leg(scan_planner, scan_options, scan_log, w, &spline, &failed_legs))
-        sim.Fly(spline, yaw, 0.1, 6.0, hold);
-      else
-        ++legs_failed;
-    }
-    const double scan_end = sim.time();
-    scan_lidar(scan_first_sample, options.scan_lidar_period);
-    windows.push_back({scan_begin, scan_end, inst.id});
-    scan_spans.emplace_back(scan_begin, scan_end);
-    ij["scanned"] = true;
-    ij["scan"] = {{"start", scan_begin},
-                  {"end", scan_end},
-                  {"legs", path.waypoints.size() - 1},
-                  {"legs_failed", legs_failed},
-                  {"legs_fallback", static_cast<int>(failed_legs.size()) - legs_failed},
-                  {"failed_legs", failed_legs},
-                  {"length", path.Length()}};
-    instances_json.push_back(ij);
-    progress.Add();
-  }
-  progress.Finish();
+  Mission mission(options, scans, lidar, PriorWorldModel(prior_points, 0.1, options.inflation), capture.fps);
+  mission.Run();
+  const Vehicle& sim = mission.vehicle();
+  const VoxelMap& world = mission.world();
+  const std::vector<CaptureWindow>& windows = mission.windows();
+  nlohmann::json& instances_json = mission.instances();
   MAVIS_CHECK_INPUT(!windows.empty(), "fly: no instance could be scanned");
   const double flight_seconds = sim.time();
 
@@ -668,7 +332,7 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
     flown_body.push_back({sim.times()[i], sim.flown()[i]});
     reference_body.push_back({sim.times()[i], sim.reference()[i]});
     if (i > 0) distance += (sim.flown()[i].translation - sim.flown()[i - 1].translation).norm();
-    for (const auto& [a, b] : scan_spans)
+    for (const auto& [a, b] : mission.scan_spans())
       if (sim.times()[i] >= a && sim.times()[i] <= b) {
         flown_scan.push_back(flown_body.back());
         reference_scan.push_back(reference_body.back());
@@ -775,12 +439,11 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   j["duration"] = flight_seconds;
   j["distance"] = distance;
   j["max_speed"] = sim.max_speed();
-  j["planner"] = {{"transit", transit_log.ToJson()}, {"scan", scan_log.ToJson()}};
-  j["planner"]["transit"]["failed_legs"] = transit_failures;
+  j["planner"] = mission.PlannerJson();
   j["tracker"] = {{"flight", ErrorJson(error_all)}, {"scans", ErrorJson(error_scan)}, {"frames", ErrorJson(error_frames)},
                   {"record_rate", options.record_rate}};
-  j["exploration"] = {{"tau", options.exploration.tau}, {"lidar_frames", lidar_frames_used},
-                      {"task_map_voxels", task_map.size()}};
+  j["exploration"] = {{"tau", options.exploration.tau}, {"lidar_frames", mission.lidar_frames_used()},
+                      {"task_map_voxels", mission.task_map().size()}};
   j["capture"] = summary.ToJson();
   j["capture"]["kept_frames"] = kept;
   j["coverage"] = {{"min", min_coverage},
