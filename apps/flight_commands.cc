@@ -104,6 +104,18 @@ void SetupFly(CLI::App& app) {
   cmd->add_flag("!--no-explore", o->fly.explore, "Skip exploration");
   cmd->add_flag("--lidar", o->fly.capture.lidar, "Write LiDAR frames into the log (large)");
   cmd->add_flag("!--no-imu", o->fly.capture.imu, "Do not write imu.csv");
+  cmd->add_option("--estimator", o->fly.estimator,
+                  "What the vehicle flies on: truth, or eskf (IMU + LiDAR against the prior map)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"truth", "eskf"}));
+  cmd->add_option("--fault-action", o->fly.fault_action, "On an estimator fault: hold, or land")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"hold", "land"}));
+  cmd->add_option("--lidar-dropout-start", o->fly.lidar_dropout_start,
+                  "Fault injection: the LiDAR returns nothing from this flight time, s (< 0: never)")
+      ->capture_default_str();
+  cmd->add_option("--lidar-dropout-seconds", o->fly.lidar_dropout_seconds, "Fault injection: for this long, s")
+      ->capture_default_str();
   cmd->callback([o] {
     RequireExisting(o->site, "--site");
     RequireExisting(o->plan, "--plan");

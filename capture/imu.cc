@@ -15,20 +15,38 @@ void ImuOptions::Check() const {
   MAVIS_CHECK_INPUT(gravity >= 0, "imu options: gravity must be >= 0, got {}", gravity);
 }
 
+ImuModel::ImuModel(const ImuOptions& options) : options_(options), rng_(options.seed ^ 0x1234abcdull) {
+  options_.Check();
+  const double dt = 1.0 / options_.rate;
+  // Discrete-time equivalents of the continuous densities.
+  accel_sigma_ = options_.accel_noise_density / std::sqrt(dt);
+  gyro_sigma_ = options_.gyro_noise_density / std::sqrt(dt);
+  accel_walk_ = options_.accel_bias_random_walk * std::sqrt(dt);
+  gyro_walk_ = options_.gyro_bias_random_walk * std::sqrt(dt);
+  bias_.accel = Gaussian3(options_.accel_initial_bias);
+  bias_.gyro = Gaussian3(options_.gyro_initial_bias);
+}
+
+Eigen::Vector3d ImuModel::Gaussian3(double sigma) {
+  // The one expression SimulateImu always used (its draw order is the compiler's), so logs repeat.
+  return Eigen::Vector3d(normal_(rng_), normal_(rng_), normal_(rng_)) * sigma;
+}
+
+ImuSample ImuModel::Measure(double t, const Eigen::Vector3d& specific_force, const Eigen::Vector3d& angular_velocity) {
+  ImuSample s;
+  s.timestamp = t;
+  s.accel = specific_force + bias_.accel + Gaussian3(accel_sigma_);
+  s.gyro = angular_velocity + bias_.gyro + Gaussian3(gyro_sigma_);
+  bias_.accel += Gaussian3(accel_walk_);
+  bias_.gyro += Gaussian3(gyro_walk_);
+  return s;
+}
+
 std::vector<ImuSample> SimulateImu(const Trajectory& world_from_body, const ImuOptions& options,
                                    std::vector<ImuBias>* biases) {
-  options.Check();
-  std::mt19937_64 rng(options.seed ^ 0x1234abcdull);
-  std::normal_distribution<double> normal(0.0, 1.0);
-  auto gaussian3 = [&](double sigma) -> Eigen::Vector3d { return Eigen::Vector3d(normal(rng), normal(rng), normal(rng)) * sigma; };
-  const double dt = 1.0 / options.rate;
-  // Discrete-time equivalents of the continuous densities.
-  const double accel_sigma = options.accel_noise_density / std::sqrt(dt);
-  const double gyro_sigma = options.gyro_noise_density / std::sqrt(dt);
-  const double accel_walk = options.accel_bias_random_walk * std::sqrt(dt);
-  const double gyro_walk = options.gyro_bias_random_walk * std::sqrt(dt);
-  ImuBias bias{gaussian3(options.accel_initial_bias), gaussian3(options.gyro_initial_bias)};
+  ImuModel model(options);
   const Eigen::Vector3d gravity(0, 0, -options.gravity);
+  const double dt = 1.0 / options.rate;
   std::vector<ImuSample> samples;
   if (biases) biases->clear();
   const auto first = static_cast<long long>(std::ceil(world_from_body.start_time() * options.rate - 1e-9));
@@ -36,16 +54,10 @@ std::vector<ImuSample> SimulateImu(const Trajectory& world_from_body, const ImuO
   for (long long k = first; k <= last; ++k) {
     const double t = k * dt;
     const Eigen::Quaterniond world_from_body_q = world_from_body.Sample(t).rotation;
-    ImuSample s;
-    s.timestamp = t;
+    if (biases) biases->push_back(model.bias());
     // Specific force: what the proof mass feels, a − g, so at rest it reads +g upwards.
-    s.accel = world_from_body_q.conjugate() * (world_from_body.Acceleration(t) - gravity) + bias.accel +
-              gaussian3(accel_sigma);
-    s.gyro = world_from_body.AngularVelocity(t) + bias.gyro + gaussian3(gyro_sigma);
-    samples.push_back(s);
-    if (biases) biases->push_back(bias);
-    bias.accel += gaussian3(accel_walk);
-    bias.gyro += gaussian3(gyro_walk);
+    samples.push_back(model.Measure(t, world_from_body_q.conjugate() * (world_from_body.Acceleration(t) - gravity),
+                                    world_from_body.AngularVelocity(t)));
   }
   return samples;
 }

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <random>
 #include <vector>
 
 #include <Eigen/Core>
@@ -34,6 +35,27 @@ struct ImuOptions {
 struct ImuBias {
   Eigen::Vector3d accel = Eigen::Vector3d::Zero();
   Eigen::Vector3d gyro = Eigen::Vector3d::Zero();
+};
+
+// The sensor one sample at a time, for a closed loop that knows the motion only as it happens:
+// the true specific force and rate in, the reading (with noise and the drifting bias) out.
+class ImuModel {
+ public:
+  explicit ImuModel(const ImuOptions& options);
+  const ImuOptions& options() const { return options_; }
+  // The reading at `t` of the true specific force (a − g in the body frame, m/s²) and angular
+  // velocity (body frame, rad/s); then the bias walks one sample period.
+  ImuSample Measure(double t, const Eigen::Vector3d& specific_force, const Eigen::Vector3d& angular_velocity);
+  const ImuBias& bias() const { return bias_; }  // of the next sample
+
+ private:
+  Eigen::Vector3d Gaussian3(double sigma);
+
+  ImuOptions options_;
+  std::mt19937_64 rng_;
+  std::normal_distribution<double> normal_{0.0, 1.0};
+  double accel_sigma_, gyro_sigma_, accel_walk_, gyro_walk_;
+  ImuBias bias_;
 };
 
 // Samples at k / rate covering the trajectory; `biases` (optional) receives the true bias of each sample.

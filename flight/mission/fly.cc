@@ -6,6 +6,7 @@
 #include <functional>
 #include <limits>
 #include <map>
+#include <memory>
 #include <random>
 
 #include <spdlog/spdlog.h>
@@ -242,6 +243,57 @@ nlohmann::json ErrorJson(const TrajectoryError& e) {
   return {{"ape_rmse", e.ape_rmse}, {"ape_max", e.ape_max}, {"rpe_rmse", e.rpe_rmse}, {"rpe_max", e.rpe_max}};
 }
 
+// Flying on the estimate, the log holds what the vehicle believed: poses.tum (RunCapture wrote the
+// truth there) becomes the estimated world_from_cam at the frame times and covariance.csv the
+// estimator's covariance of (δθ body, δp world) then. Returns flight.json's "estimator" figures:
+// evo's APE of the estimate against the truth over the flight (body, record_rate) and on the frames.
+nlohmann::json WriteEstimate(const Vehicle& sim, const Rigid3d& body_from_cam, const fs::path& out_dir) {
+  std::vector<TimedPose> flown, believed;
+  for (std::size_t i = 0; i < sim.times().size(); ++i) {
+    flown.push_back({sim.times()[i], sim.flown()[i]});
+    believed.push_back({sim.times()[i], sim.estimated()[i]});
+  }
+  std::vector<Rigid3d> believed_cams;
+  for (const Rigid3d& b : sim.estimated()) believed_cams.push_back(b * body_from_cam);
+  const Trajectory believed_cam(sim.times(), believed_cams);
+  const std::vector<TimedPose> truth_cams = ReadTum(out_dir / "poses_gt.tum");
+  std::vector<TimedPose> estimate;
+  std::string csv = "timestamp";
+  const char* names[6] = {"th_x", "th_y", "th_z", "p_x", "p_y", "p_z"};
+  for (int r = 0; r < 6; ++r)
+    for (int c = r; c < 6; ++c) csv += fmt::format(",{}_{}", names[r], names[c]);
+  csv += "\n";
+  for (const TimedPose& gt : truth_cams) {
+    estimate.push_back({gt.timestamp, believed_cam.Sample(gt.timestamp)});
+    // The covariance recorded last before the frame (record_rate, so at most 10 ms old).
+    const auto it = std::upper_bound(sim.times().begin(), sim.times().end(), gt.timestamp);
+    const Matrix6d& p = sim.covariance()[std::max<std::ptrdiff_t>(0, it - sim.times().begin() - 1)];
+    csv += fmt::format("{:.6f}", gt.timestamp);
+    for (int r = 0; r < 6; ++r)
+      for (int c = r; c < 6; ++c) csv += fmt::format(",{:.6e}", p(r, c));
+    csv += "\n";
+  }
+  WriteTum(out_dir / "poses.tum", estimate);
+  WriteFileAtomic(out_dir / "covariance.csv", csv);
+  int updated = 0;
+  double correspondences = 0, iterations = 0;
+  for (const ScanUpdateStats& u : sim.updates()) {
+    if (u.eskf.iterations == 0) continue;
+    ++updated;
+    correspondences += u.eskf.correspondences;
+    iterations += u.eskf.iterations;
+  }
+  nlohmann::json j = {{"body", TrajectoryMetrics(flown, believed)},
+                      {"scans", sim.updates().size()},
+                      {"updated", updated},
+                      {"mean_correspondences", updated ? correspondences / updated : 0.0},
+                      {"mean_iterations", updated ? iterations / updated : 0.0},
+                      {"final_position_sigma", sim.estimator()->PositionSigma()},
+                      {"final_attitude_sigma_deg", sim.estimator()->AttitudeSigmaDeg()}};
+  if (!truth_cams.empty()) j["frames"] = TrajectoryMetrics(truth_cams, estimate);
+  return j;
+}
+
 }  // namespace
 
 void FlyOptions::Check() const {
@@ -262,6 +314,17 @@ void FlyOptions::Check() const {
   MAVIS_CHECK_INPUT(body_radius > 0, "fly: body_radius must be positive, got {}", body_radius);
   MAVIS_CHECK_INPUT(coverage_density > 0 && gsd_tolerance >= 0 && max_blur_px > 0,
                     "fly: coverage_density and max_blur_px must be positive and gsd_tolerance >= 0");
+  MAVIS_CHECK_INPUT(estimator == "truth" || estimator == "eskf", "fly: estimator must be 'truth' or 'eskf', got '{}'",
+                    estimator);
+  MAVIS_CHECK_INPUT(fault_action == "hold" || fault_action == "land", "fly: fault_action must be 'hold' or 'land', got '{}'",
+                    fault_action);
+  MAVIS_CHECK_INPUT(fault_hold_seconds >= 0 && land_speed > 0,
+                    "fly: fault_hold_seconds must be >= 0 and land_speed > 0, got {} and {}", fault_hold_seconds, land_speed);
+  MAVIS_CHECK_INPUT(lidar_dropout_seconds >= 0, "fly: lidar_dropout_seconds must be >= 0, got {}", lidar_dropout_seconds);
+  MAVIS_CHECK_INPUT(imu.rate > 0 && imu.rate <= quadrotor.rate && std::abs(std::remainder(quadrotor.rate / imu.rate, 1.0)) < 1e-9,
+                    "fly: imu.rate must divide the quadrotor rate {} Hz, got {}", quadrotor.rate, imu.rate);
+  localization.Check();
+  imu.Check();
   exploration.Check();
   trajectory.Check();
   quadrotor.Check();
@@ -274,6 +337,10 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   // One seed for the whole flight: the gusts follow the capture's seed.
   FlyOptions options = given;
   options.quadrotor.seed = given.capture.seed + 1;
+  options.imu.seed = given.capture.seed + 2;
+  // The simulator's gravity for the IMU it simulates and the filter that integrates it.
+  options.imu.gravity = options.quadrotor.gravity;
+  options.localization.eskf.gravity = options.quadrotor.gravity;
   const auto wall_start = std::chrono::steady_clock::now();
   const Site site = ReadSite(site_dir);
   const PlanFile plan = ReadPlanFile(plan_dir, site);
@@ -316,13 +383,18 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   const Lidar lidar(site, lidar_options);
   const Rigid3d body_from_cam = BodyFromForwardCamera();
 
-  Mission mission(options, scans, lidar, PriorWorldModel(prior_points, 0.1, options.inflation), capture.fps);
+  std::unique_ptr<PlaneMap> planes;  // the estimator's view of the prior map
+  if (options.estimator == "eskf") planes = std::make_unique<PlaneMap>(prior.points, options.localization.map);
+
+  Mission mission(options, scans, lidar, PriorWorldModel(prior_points, 0.1, options.inflation), capture.fps,
+                  planes.get());
   mission.Run();
   const Vehicle& sim = mission.vehicle();
   const VoxelMap& world = mission.world();
   const std::vector<CaptureWindow>& windows = mission.windows();
   nlohmann::json& instances_json = mission.instances();
-  MAVIS_CHECK_INPUT(!windows.empty(), "fly: no instance could be scanned");
+  MAVIS_CHECK_INPUT(!windows.empty(), "fly: no instance could be scanned{}",
+                    mission.fault().is_null() ? "" : " (estimator fault: " + mission.fault()["reason"].get<std::string>() + ")");
   const double flight_seconds = sim.time();
 
   // Tracking error (evo's APE / RPE on the body at record_rate), whole flight and scans only.
@@ -364,6 +436,8 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   for (const Rigid3d& b : sim.flown()) cams.push_back(b * body_from_cam);
   const Trajectory world_from_cam(sim.times(), cams);
   const CaptureSummary summary = RunCapture(site, world_from_cam, windows, capture, out_dir);
+  nlohmann::json estimator_json = {{"kind", options.estimator}};
+  if (options.estimator == "eskf") estimator_json.update(WriteEstimate(sim, body_from_cam, out_dir));
   const CaptureLog log = ReadCaptureLog(out_dir);
 
   // reference.tum: the reference camera at each frame's timestamp (evo_ape tum reference.tum poses_gt.tum).
@@ -388,7 +462,7 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   double min_coverage = 1.0, min_coverage_observable = 1.0;
   // The samples no kept frame saw: coverage_missed.ply (observable) and coverage_hidden.ply.
   LabelledCloud missed, hidden;
-  for (std::size_t k = 0; k < scans.size(); ++k) {
+  for (std::size_t k = 0; k < instances_json.size(); ++k) {  // a fault ends the mission early
     const SiteInstance* truth = MatchSiteInstance(site.instances, scans[k]->instance);
     if (!truth) continue;
     // A wall is scored on the face the plan scanned: the detected free side, which for a partition
@@ -442,6 +516,8 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   j["planner"] = mission.PlannerJson();
   j["tracker"] = {{"flight", ErrorJson(error_all)}, {"scans", ErrorJson(error_scan)}, {"frames", ErrorJson(error_frames)},
                   {"record_rate", options.record_rate}};
+  j["estimator"] = estimator_json;
+  j["fault"] = mission.fault();
   j["exploration"] = {{"tau", options.exploration.tau}, {"lidar_frames", mission.lidar_frames_used()},
                       {"task_map_voxels", mission.task_map().size()}};
   j["capture"] = summary.ToJson();

@@ -10,9 +10,11 @@
 
 #include <nlohmann/json.hpp>
 
+#include "capture/imu.h"
 #include "capture/scripted_capture.h"
 #include "flight/control/quadrotor.h"
 #include "flight/control/tracker.h"
+#include "flight/localization/localize.h"
 #include "flight/planning/exploration.h"
 #include "flight/planning/trajectory_optimizer.h"
 
@@ -49,6 +51,22 @@ struct FlyOptions {
   double coverage_density = 200.0;
   double gsd_tolerance = 0.25;
   double max_blur_px = 3.0;          // triage's default blur threshold
+  // What the vehicle flies on. "truth": the tracker and planners see the simulator's state.
+  // "eskf": the OnlineEstimator (IMU at imu.rate, a LiDAR scan every 1/10 s, registered against
+  // the prior map) is all they see; the simulator keeps the truth for the LiDAR, collisions and
+  // scores, poses.tum is the estimate and covariance.csv its covariance per frame.
+  std::string estimator = "truth";
+  LocalizationOptions localization;  // the estimator's options and fault bounds (its log-only fields unused)
+  ImuOptions imu;                    // the simulated IMU; its seed is replaced by capture.seed + 2, gravity by the quadrotor's
+  // On an estimator fault: hover on the estimate for fault_hold_seconds, then "hold" ends the
+  // mission there, "land" descends at land_speed to the first blocked voxel (floor + inflation) below.
+  std::string fault_action = "hold";
+  double fault_hold_seconds = 2.0;
+  double land_speed = 0.3;           // m/s
+  // Fault injection (tests, benchmarks): the LiDAR returns nothing for these seconds from this
+  // flight time (< 0: never).
+  double lidar_dropout_start = -1.0;
+  double lidar_dropout_seconds = 0.0;
   void Check() const;
   static CaptureOptions DefaultCapture() {
     CaptureOptions c;
@@ -64,11 +82,16 @@ struct FlyOptions {
 // The options a batch config sets (the vehicle, tracker and optimiser keep their defaults).
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ExplorationOptions, tau, margin, column_goals, wall_goals, max_range,
                                                 height_fractions)
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(ImuOptions, rate, accel_noise_density, gyro_noise_density,
+                                                accel_bias_random_walk, gyro_bias_random_walk, accel_initial_bias,
+                                                gyro_initial_bias)
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(FlyOptions, capture, camera_scale, instances, classes, max_instances,
                                                 transit_speed, scan_speed, max_yaw_rate, inflation, explore,
                                                 max_exploration_attempts, lidar_ray_stride, scan_lidar_period,
                                                 exploration, record_rate,
-                                                body_radius, coverage_density, gsd_tolerance, max_blur_px)
+                                                body_radius, coverage_density, gsd_tolerance, max_blur_px, estimator,
+                                                localization, imu, fault_action, fault_hold_seconds, land_speed,
+                                                lidar_dropout_start, lidar_dropout_seconds)
 
 // Flies the plan at `plan_dir` (plan.json, paths/<id>.tum) in the site at `site_dir` and writes
 // the capture log at `out_dir` (capture.json, frames/, poses.tum, poses_gt.tum, imu.csv,

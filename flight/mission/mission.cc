@@ -7,6 +7,7 @@
 #include <spdlog/spdlog.h>
 
 #include "capture/rig.h"
+#include "core/error.h"
 #include "core/log.h"
 #include "core/stats.h"
 #include "flight/control/flight_sim.h"
@@ -65,10 +66,88 @@ double FacingYaw(const SiteInstance& instance, const Eigen::Vector3d& p) {
   return d.norm() > 1e-6 ? std::atan2(d.y(), d.x()) : 0.0;
 }
 
-Vehicle::Vehicle(const FlyOptions& o, const Eigen::Vector3d& start, double yaw)
+Vehicle::Vehicle(const FlyOptions& o, const Eigen::Vector3d& start, double yaw, const Lidar* lidar, const PlaneMap* map)
     : options_(o), quad_(o.quadrotor), tracker_(o.tracker), yaw_ref_(yaw), end_(start) {
   quad_.Reset(start, yaw);
   record_every_ = std::max(1, static_cast<int>(std::lround(o.quadrotor.rate / o.record_rate)));
+  if (o.estimator != "eskf") return;
+  MAVIS_CHECK_INPUT(lidar && map, "fly: the eskf estimator needs the LiDAR and the prior map's planes");
+  lidar_ = lidar;
+  imu_ = std::make_unique<ImuModel>(o.imu);
+  imu_every_ = static_cast<int>(std::lround(o.quadrotor.rate / o.imu.rate));
+  NominalState initial;  // at rest at the start, displaced by localization.init_error_* (0 by default)
+  initial.world_from_body = quad_.state().Attitude();
+  initial.position = start;
+  estimator_ = std::make_unique<OnlineEstimator>(o.localization, *map, BodyFromLidar(), 0.0,
+                                                 PerturbInitialState(initial, o.localization));
+  estimator_->Propagate(imu_->Measure(0.0, quad_.SpecificForce(), Eigen::Vector3d::Zero()));  // at rest
+  recent_.push_back({0.0, Rigid3d(quad_.state().Attitude(), quad_.state().position)});
+  imu_attitude_ = quad_.state().Attitude();
+}
+
+Eigen::Vector3d Vehicle::believed_position() const {
+  return estimator_ ? estimator_->state().position : quad_.state().position;
+}
+
+QuadrotorState Vehicle::Odometry() const {
+  if (!estimator_) return quad_.state();
+  QuadrotorState odom = quad_.state();  // thrust and wind are not the tracker's to read
+  const NominalState& x = estimator_->state();
+  const Eigen::Matrix3d r = x.world_from_body.toRotationMatrix();
+  odom.position = x.position;
+  odom.velocity = x.velocity;
+  // R = Rz(ψ) Ry(θ) Rx(φ).
+  odom.yaw = std::atan2(r(1, 0), r(0, 0));
+  odom.pitch = std::asin(std::clamp(-r(2, 0), -1.0, 1.0));
+  odom.roll = std::atan2(r(2, 1), r(2, 2));
+  return odom;
+}
+
+void Vehicle::StepAt(const ReferenceState& ref, const Eigen::Vector3d& feedforward) {
+  if (step_ % record_every_ == 0) {
+    times_.push_back(time());
+    reference_.push_back(Rigid3d(ReferenceAttitude(ref, options_.quadrotor.gravity), ref.position));
+    flown_.push_back(Rigid3d(quad_.state().Attitude(), quad_.state().position));
+    estimated_.push_back(estimator_ ? estimator_->state().Pose() : flown_.back());
+    covariance_.push_back(estimator_ ? Matrix6d(estimator_->covariance().topLeftCorner<6, 6>()) : Matrix6d::Zero());
+  }
+  quad_.Step(tracker_.Command(Odometry(), ref, feedforward));
+  ++step_;
+  max_speed_ = std::max(max_speed_, quad_.state().velocity.norm());
+  if (estimator_) Sense();
+}
+
+void Vehicle::Sense() {
+  const double t = time();
+  recent_.push_back({t, Rigid3d(quad_.state().Attitude(), quad_.state().position)});
+  if (step_ % imu_every_ == 0) {
+    // The rate as the mean over the sample period (a delta angle): the model's body rate jumps
+    // with every step's attitude command, and its value at the sample instant reads ~3 % low
+    // against the rotation actually made, which integrates into degrees over a turn.
+    const Eigen::Quaterniond q = quad_.state().Attitude();
+    Eigen::AngleAxisd delta(imu_attitude_.conjugate() * q);
+    if (delta.angle() > M_PI) delta.angle() -= 2 * M_PI;
+    imu_attitude_ = q;
+    estimator_->Propagate(imu_->Measure(t, quad_.SpecificForce(), delta.axis() * (delta.angle() * options_.imu.rate)));
+  }
+  const double period = 1.0 / lidar_->options().frame_rate;
+  if (t + 1e-9 < scan_start_ + period) return;
+  std::vector<double> times;
+  std::vector<Rigid3d> poses;
+  const Rigid3d body_from_lidar = BodyFromLidar();
+  for (const TimedPose& p : recent_) {
+    times.push_back(p.timestamp);
+    poses.push_back(p.pose * body_from_lidar);
+  }
+  LidarFrame frame = lidar_->Scan(Trajectory(std::move(times), std::move(poses)), scan_start_);
+  if (options_.lidar_dropout_start >= 0 && scan_start_ >= options_.lidar_dropout_start &&
+      scan_start_ < options_.lidar_dropout_start + options_.lidar_dropout_seconds) {
+    frame.points.clear();
+    frame.times.clear();
+  }
+  updates_.push_back(estimator_->Update(frame));
+  scan_start_ += period;
+  recent_.erase(recent_.begin(), recent_.end() - 1);  // the next frame starts here
 }
 
 void Vehicle::Fly(const UniformBspline& spline, const std::function<double(const Eigen::Vector3d&)>& desired_yaw,
@@ -76,7 +155,7 @@ void Vehicle::Fly(const UniformBspline& spline, const std::function<double(const
   const double rate = options_.quadrotor.rate, duration = spline.Duration();
   const double lead = options_.quadrotor.attitude_time_constant;
   double settled = -1.0;  // when the yaw was reached at the end
-  for (int k = 0;; ++k) {
+  for (int k = 0; !fault_pending(); ++k) {
     const double t = k / rate;
     ReferenceState ref;
     spline.Evaluate(std::min(t, duration), &ref.position, &ref.velocity, &ref.acceleration);
@@ -91,17 +170,18 @@ void Vehicle::Fly(const UniformBspline& spline, const std::function<double(const
     Eigen::Vector3d ff;
     Eigen::Vector3d p_ahead;
     spline.Evaluate(std::min(t + lead, duration), &p_ahead, nullptr, &ff);
-    if (step_ % record_every_ == 0) {
-      times_.push_back(time());
-      reference_.push_back(Rigid3d(ReferenceAttitude(ref, options_.quadrotor.gravity), ref.position));
-      flown_.push_back(Rigid3d(quad_.state().Attitude(), quad_.state().position));
-      estimated_.push_back(flown_.back());
-    }
-    quad_.Step(tracker_.Command(quad_.state(), ref, ff));
-    ++step_;
-    max_speed_ = std::max(max_speed_, quad_.state().velocity.norm());
+    StepAt(ref, ff);
     end_ = ref.position;
   }
+}
+
+void Vehicle::Hover(double seconds) {
+  ReferenceState ref;
+  ref.position = believed_position();
+  ref.yaw = yaw_ref_;
+  const long steps = std::lround(seconds * options_.quadrotor.rate);
+  for (long k = 0; k < steps; ++k) StepAt(ref, Eigen::Vector3d::Zero());
+  end_ = ref.position;
 }
 
 void PlannerLog::Add(bool ok, const TrajectoryStats& s, const TrajectoryOptions& o) {
@@ -141,7 +221,7 @@ Eigen::Vector3d StartOf(const PlannedScan& first) {
 }  // namespace
 
 Mission::Mission(const FlyOptions& options, std::vector<const PlannedScan*> scans, const Lidar& lidar, VoxelMap world,
-                 double fps)
+                 double fps, const PlaneMap* planes)
     : options_(options),
       scans_(std::move(scans)),
       lidar_(lidar),
@@ -152,7 +232,8 @@ Mission::Mission(const FlyOptions& options, std::vector<const PlannedScan*> scan
       scan_options_(WithSpeed(options.trajectory, options.scan_speed)),
       transit_planner_(transit_options_),
       scan_planner_(scan_options_),
-      vehicle_(options, StartOf(*scans_.at(0)), FacingYaw(scans_.at(0)->instance, StartOf(*scans_.at(0)))) {}
+      vehicle_(options, StartOf(*scans_.at(0)), FacingYaw(scans_.at(0)->instance, StartOf(*scans_.at(0))), &lidar,
+               planes) {}
 
 void Mission::Run() {
   Progress progress("fly", static_cast<std::int64_t>(scans_.size()));
@@ -165,12 +246,19 @@ void Mission::Run() {
 }
 
 Mission::State Mission::Step() {
+  if (vehicle_.fault_pending() && state_ != State::kHold) {
+    // The instance being flown ends where the fault stopped it (a scan stopped mid-way has recorded itself).
+    if (!record_.is_null()) FinishInstance(false, "estimator fault");
+    return State::kHold;
+  }
   switch (state_) {
     case State::kNextInstance: return BeginInstance();
     case State::kApproach: return Approach();
     case State::kExplore: return Explore();
     case State::kReturn: return Return();
     case State::kScan: return Scan();
+    case State::kHold: return Hold();
+    case State::kLand: return Land();
     case State::kDone: break;
   }
   return State::kDone;
@@ -207,11 +295,12 @@ Mission::State Mission::Explore() {
   double alpha = ExplorationRate(task_map_, region);
   const double alpha_on_arrival = alpha;
   int attempts = 0, goals_flown = 0, goals_skipped = 0;
-  while (options_.explore && alpha < options_.exploration.tau && attempts < options_.max_exploration_attempts) {
+  while (options_.explore && alpha < options_.exploration.tau && attempts < options_.max_exploration_attempts &&
+         !vehicle_.fault_pending()) {
     std::vector<Eigen::Vector3d> goals =
         ExplorationGoals(inst, current_->distance, current_->h_min, current_->h_max, attempts, options_.exploration);
     ++attempts;
-    while (!goals.empty() && alpha < options_.exploration.tau) {
+    while (!goals.empty() && alpha < options_.exploration.tau && !vehicle_.fault_pending()) {
       auto it = std::min_element(goals.begin(), goals.end(), [&](const auto& a, const auto& b) {
         return (a - vehicle_.end()).squaredNorm() < (b - vehicle_.end()).squaredNorm();
       });
@@ -251,7 +340,8 @@ Mission::State Mission::Scan() {
   UniformBspline spline;
   int legs_failed = 0;
   nlohmann::json failed_legs = nlohmann::json::array();
-  for (std::size_t i = 1; i < path_.waypoints.size(); ++i) {
+  std::size_t legs_flown = 0;
+  for (std::size_t i = 1; i < path_.waypoints.size() && !vehicle_.fault_pending(); ++i, ++legs_flown) {
     const Eigen::Vector3d& w = path_.waypoints[i].position;
     std::function<double(const Eigen::Vector3d&)> yaw = facing;
     double hold = 0.0;
@@ -276,6 +366,7 @@ Mission::State Mission::Scan() {
                      {"legs_fallback", static_cast<int>(failed_legs.size()) - legs_failed},
                      {"failed_legs", failed_legs},
                      {"length", path_.Length()}};
+  if (legs_flown + 1 < path_.waypoints.size()) record_["scan"]["interrupted_after_legs"] = legs_flown;
   return FinishInstance(true);
 }
 
@@ -285,6 +376,38 @@ Mission::State Mission::FinishInstance(bool scanned, const char* why) {
   instances_.push_back(std::move(record_));
   record_ = nlohmann::json();
   return State::kNextInstance;
+}
+
+// An estimator fault: hover on the estimate (dead reckoning on the IMU) instead of flying on.
+Mission::State Mission::Hold() {
+  vehicle_.AnswerFault();
+  const OnlineEstimator& e = *vehicle_.estimator();
+  const Eigen::Vector3d p = vehicle_.believed_position();
+  fault_ = {{"reason", e.fault()},
+            {"time", e.fault_time()},
+            {"action", options_.fault_action},
+            {"position", {p.x(), p.y(), p.z()}},
+            {"position_sigma", e.PositionSigma()},
+            {"instances_left", scans_.size() - next_}};
+  spdlog::warn("fly: estimator fault at {:.1f} s: {}; {}", e.fault_time(), e.fault(), options_.fault_action);
+  vehicle_.Hover(options_.fault_hold_seconds);
+  return options_.fault_action == "land" ? State::kLand : State::kDone;
+}
+
+// Straight down at land_speed to just above the first blocked voxel (the floor's inflation).
+Mission::State Mission::Land() {
+  Eigen::Vector3d target = vehicle_.end();
+  const double r = world_.resolution();
+  while (target.z() > world_.Extent().min().z() && !world_.Blocked(Eigen::Vector3d(target - Eigen::Vector3d(0, 0, r))))
+    target.z() -= r;
+  fault_["landed_at"] = {target.x(), target.y(), target.z()};
+  if ((target - vehicle_.end()).norm() > 0.05) {
+    TrajectoryOptions o = scan_options_;
+    o.max_velocity = options_.land_speed;
+    const double yaw = vehicle_.yaw_reference();
+    vehicle_.Fly(PolylineSpline({vehicle_.end(), target}, o), [yaw](const Eigen::Vector3d&) { return yaw; });
+  }
+  return State::kDone;
 }
 
 void Mission::MapLidar(std::size_t from, double period) {

@@ -6,16 +6,19 @@
 // capture windows, and the recorder of what each state did.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "capture/imu.h"
 #include "capture/lidar.h"
 #include "capture/scripted_capture.h"
 #include "flight/control/quadrotor.h"
 #include "flight/control/tracker.h"
+#include "flight/localization/online_estimator.h"
 #include "flight/mission/fly.h"
 #include "flight/planning/astar.h"
 #include "flight/planning/exploration.h"
@@ -39,26 +42,47 @@ struct PlannedScan {
 double FacingYaw(const SiteInstance& instance, const Eigen::Vector3d& p);
 
 // The closed loop: tracker and quadrotor stepped at the model's rate across all segments, the
-// reference and the flown body recorded at record_rate. The tracker is fed the vehicle's
-// estimate of its state (here the truth).
+// reference, the flown body and the estimate recorded at record_rate. The tracker is fed the
+// vehicle's estimate of its state: the truth, or (FlyOptions::estimator "eskf") the
+// OnlineEstimator fed with the simulated IMU at every imu.rate step and a LiDAR scan every frame
+// period, both sensing the true motion.
 class Vehicle {
  public:
-  Vehicle(const FlyOptions& o, const Eigen::Vector3d& start, double yaw);
+  // `lidar` and `map` (the prior map's planes) are needed by, and must outlive, an "eskf" vehicle.
+  Vehicle(const FlyOptions& o, const Eigen::Vector3d& start, double yaw, const Lidar* lidar = nullptr,
+          const PlaneMap* map = nullptr);
 
   double time() const { return step_ / options_.quadrotor.rate; }
   const Eigen::Vector3d& end() const { return end_; }  // where the reference rests
   const std::vector<double>& times() const { return times_; }
-  const std::vector<Rigid3d>& flown() const { return flown_; }        // truth, world_from_body
+  const std::vector<Rigid3d>& flown() const { return flown_; }          // truth, world_from_body
   const std::vector<Rigid3d>& estimated() const { return estimated_; }  // what the vehicle believed
   const std::vector<Rigid3d>& reference() const { return reference_; }
+  // Per recorded sample, the estimator's covariance of (δθ, δp) (zero when flying on the truth).
+  const std::vector<Matrix6d>& covariance() const { return covariance_; }
   double max_speed() const { return max_speed_; }
+  double yaw_reference() const { return yaw_ref_; }
+  Eigen::Vector3d believed_position() const;
+
+  const OnlineEstimator* estimator() const { return estimator_.get(); }
+  const std::vector<ScanUpdateStats>& updates() const { return updates_; }
+  // The estimator raised a fault that the mission has not yet answered: Fly stops at once.
+  bool fault_pending() const { return estimator_ && !estimator_->fault().empty() && !fault_answered_; }
+  void AnswerFault() { fault_answered_ = true; }
 
   // Flies `spline`, then hovers at its end until the yaw has turned to `desired_yaw` there
   // (at most `max_settle` seconds, at least `min_settle`) and then `hold` seconds more.
   void Fly(const UniformBspline& spline, const std::function<double(const Eigen::Vector3d&)>& desired_yaw,
            double min_settle = 0.3, double max_settle = 6.0, double hold = 0.0);
+  // Hovers where the vehicle believes it is for `seconds`; the reference then rests there.
+  void Hover(double seconds);
 
  private:
+  // One step of the loop at `ref`: record, command from the estimate, the quadrotor, the sensors.
+  void StepAt(const ReferenceState& ref, const Eigen::Vector3d& feedforward);
+  void Sense();
+  QuadrotorState Odometry() const;
+
   const FlyOptions& options_;
   Quadrotor quad_;
   Tracker tracker_;
@@ -68,7 +92,19 @@ class Vehicle {
   int record_every_ = 1;
   std::vector<double> times_;
   std::vector<Rigid3d> flown_, estimated_, reference_;
+  std::vector<Matrix6d> covariance_;
   double max_speed_ = 0.0;
+
+  // Flying on the estimate.
+  const Lidar* lidar_ = nullptr;
+  std::unique_ptr<OnlineEstimator> estimator_;
+  std::unique_ptr<ImuModel> imu_;
+  int imu_every_ = 1;                // quadrotor steps per IMU sample
+  Eigen::Quaterniond imu_attitude_;  // true attitude at the last IMU sample
+  double scan_start_ = 0.0;          // of the LiDAR frame being fired
+  std::vector<TimedPose> recent_;    // true world_from_body since scan_start_, every step
+  std::vector<ScanUpdateStats> updates_;
+  bool fault_answered_ = false;
 };
 
 // Optimiser plans of one kind (transit or scan legs) and their failures.
@@ -84,13 +120,15 @@ struct PlannerLog {
 
 class Mission {
  public:
-  enum class State { kNextInstance, kApproach, kExplore, kReturn, kScan, kDone };
+  // kHold and kLand answer an estimator fault (FlyOptions::fault_action).
+  enum class State { kNextInstance, kApproach, kExplore, kReturn, kScan, kHold, kLand, kDone };
 
   // `scans` in the order to fly (each outlives the mission), the camera's frame period `fps`
   // (a turned view is held one period), `lidar` the simulated sensor, `world` the world model
-  // from the prior map (moved in; LiDAR returns are added as the mission flies).
+  // from the prior map (moved in; LiDAR returns are added as the mission flies), `planes` the
+  // prior map for the "eskf" estimator (outlives the mission; unused flying on the truth).
   Mission(const FlyOptions& options, std::vector<const PlannedScan*> scans, const Lidar& lidar, VoxelMap world,
-          double fps);
+          double fps, const PlaneMap* planes = nullptr);
 
   // Runs the states until kDone.
   void Run();
@@ -109,6 +147,8 @@ class Mission {
   // flight.json's "planner" and "exploration" parts.
   nlohmann::json PlannerJson() const;
   std::size_t lidar_frames_used() const { return lidar_frames_used_; }
+  // The estimator's fault and what the mission did instead of flying on (null: none).
+  const nlohmann::json& fault() const { return fault_; }
 
  private:
   State BeginInstance();
@@ -117,6 +157,8 @@ class Mission {
   State Return();
   State Scan();
   State FinishInstance(bool scanned, const char* why = nullptr);
+  State Hold();
+  State Land();
 
   // LiDAR frames over the flown samples since `from`, one every `period` seconds (at most the
   // sensor's rate), ray cast into the task map; their returns become obstacles of the world model.
@@ -154,6 +196,7 @@ class Mission {
   std::vector<CaptureWindow> windows_;
   std::vector<std::pair<double, double>> scan_spans_;
   nlohmann::json instances_ = nlohmann::json::array();
+  nlohmann::json fault_;
 };
 
 }  // namespace mavis
