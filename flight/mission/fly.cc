@@ -245,9 +245,11 @@ nlohmann::json ErrorJson(const TrajectoryError& e) {
 
 // Flying on the estimate, the log holds what the vehicle believed: poses.tum (RunCapture wrote the
 // truth there) becomes the estimated world_from_cam at the frame times and covariance.csv the
-// estimator's covariance of (δθ body, δp world) then. Returns flight.json's "estimator" figures:
+// estimator's covariance of (δθ body, δp world) after the last LiDAR update before each frame
+// (P₀ before the first). Returns flight.json's "estimator" figures:
 // evo's APE of the estimate against the truth over the flight (body, record_rate) and on the frames.
-nlohmann::json WriteEstimate(const Vehicle& sim, const Rigid3d& body_from_cam, const fs::path& out_dir) {
+nlohmann::json WriteEstimate(const Vehicle& sim, const LocalizationOptions& options, const Rigid3d& body_from_cam,
+                             const fs::path& out_dir) {
   std::vector<TimedPose> flown, believed;
   for (std::size_t i = 0; i < sim.times().size(); ++i) {
     flown.push_back({sim.times()[i], sim.flown()[i]});
@@ -265,9 +267,11 @@ nlohmann::json WriteEstimate(const Vehicle& sim, const Rigid3d& body_from_cam, c
   csv += "\n";
   for (const TimedPose& gt : truth_cams) {
     estimate.push_back({gt.timestamp, believed_cam.Sample(gt.timestamp)});
-    // The covariance recorded last before the frame (record_rate, so at most 10 ms old).
-    const auto it = std::upper_bound(sim.times().begin(), sim.times().end(), gt.timestamp);
-    const Matrix6d& p = sim.covariance()[std::max<std::ptrdiff_t>(0, it - sim.times().begin() - 1)];
+    // The covariance after the last LiDAR update before the frame (at most a frame period old).
+    const std::vector<double>& at = sim.covariance_times();
+    const auto it = std::upper_bound(at.begin(), at.end(), gt.timestamp);
+    const Matrix6d p = it == at.begin() ? Matrix6d(InitialCovariance(options).topLeftCorner<6, 6>())
+                                        : sim.covariance()[it - at.begin() - 1];
     csv += fmt::format("{:.6f}", gt.timestamp);
     for (int r = 0; r < 6; ++r)
       for (int c = r; c < 6; ++c) csv += fmt::format(",{:.6e}", p(r, c));
@@ -437,7 +441,7 @@ nlohmann::json RunFly(const FlyOptions& given, const fs::path& site_dir, const f
   const Trajectory world_from_cam(sim.times(), cams);
   const CaptureSummary summary = RunCapture(site, world_from_cam, windows, capture, out_dir);
   nlohmann::json estimator_json = {{"kind", options.estimator}};
-  if (options.estimator == "eskf") estimator_json.update(WriteEstimate(sim, body_from_cam, out_dir));
+  if (options.estimator == "eskf") estimator_json.update(WriteEstimate(sim, options.localization, body_from_cam, out_dir));
   const CaptureLog log = ReadCaptureLog(out_dir);
 
   // reference.tum: the reference camera at each frame's timestamp (evo_ape tum reference.tum poses_gt.tum).

@@ -108,8 +108,7 @@ void Vehicle::StepAt(const ReferenceState& ref, const Eigen::Vector3d& feedforwa
     times_.push_back(time());
     reference_.push_back(Rigid3d(ReferenceAttitude(ref, options_.quadrotor.gravity), ref.position));
     flown_.push_back(Rigid3d(quad_.state().Attitude(), quad_.state().position));
-    estimated_.push_back(estimator_ ? estimator_->state().Pose() : flown_.back());
-    covariance_.push_back(estimator_ ? Matrix6d(estimator_->covariance().topLeftCorner<6, 6>()) : Matrix6d::Zero());
+    if (estimator_) estimated_.push_back(estimator_->state().Pose());
   }
   quad_.Step(tracker_.Command(Odometry(), ref, feedforward));
   ++step_;
@@ -146,6 +145,8 @@ void Vehicle::Sense() {
     frame.times.clear();
   }
   updates_.push_back(estimator_->Update(frame));
+  covariance_times_.push_back(estimator_->time());
+  covariance_.push_back(estimator_->covariance().topLeftCorner<6, 6>());
   scan_start_ += period;
   recent_.erase(recent_.begin(), recent_.end() - 1);  // the next frame starts here
 }

@@ -56,9 +56,12 @@ class Vehicle {
   const Eigen::Vector3d& end() const { return end_; }  // where the reference rests
   const std::vector<double>& times() const { return times_; }
   const std::vector<Rigid3d>& flown() const { return flown_; }          // truth, world_from_body
-  const std::vector<Rigid3d>& estimated() const { return estimated_; }  // what the vehicle believed
+  // What the vehicle believed (flying on the truth, the truth: not stored twice).
+  const std::vector<Rigid3d>& estimated() const { return estimator_ ? estimated_ : flown_; }
   const std::vector<Rigid3d>& reference() const { return reference_; }
-  // Per recorded sample, the estimator's covariance of (δθ, δp) (zero when flying on the truth).
+  // The estimator's covariance of (δθ, δp) after each LiDAR update, at the scan's end (empty when
+  // flying on the truth). Per scan, not per step: at 100 Hz a 5 h flight would hold 0.5 GB of them.
+  const std::vector<double>& covariance_times() const { return covariance_times_; }
   const std::vector<Matrix6d>& covariance() const { return covariance_; }
   double max_speed() const { return max_speed_; }
   double yaw_reference() const { return yaw_ref_; }
@@ -92,6 +95,7 @@ class Vehicle {
   int record_every_ = 1;
   std::vector<double> times_;
   std::vector<Rigid3d> flown_, estimated_, reference_;
+  std::vector<double> covariance_times_;
   std::vector<Matrix6d> covariance_;
   double max_speed_ = 0.0;
 
