@@ -1,6 +1,6 @@
 // The `small` site flown closed loop on the estimate (FlyOptions::estimator "eskf"): the
-// issue's bars on one column, then the same flight with 2 s of LiDAR dropout in its scan, and
-// with the IMU's biases at their worst case.
+// issue's bars on one column, then the same flight with 2 s of LiDAR dropout in its scan (held,
+// or landed), and with the IMU's biases at their worst case.
 #include <cmath>
 #include <filesystem>
 
@@ -32,28 +32,44 @@ FlyOptions OnTheEstimate() {
 
 class FlyOnEstimate : public ::testing::Test {
  protected:
+  // The plan, and the clean flight on the estimate every test compares with or starts from.
   static void SetUpTestSuite() {
     root_ = fs::temp_directory_path() / "mavis_fly_estimate_test";
     fs::remove_all(root_);
     site_ = PlanSmallSite(root_);
+    have_context_ = Fly(OnTheEstimate(), "log", &clean_);
+  }
+  void SetUp() override {
+    if (!have_context_) GTEST_SKIP() << "no EGL/OpenGL context";
+  }
+  // The middle of the clean flight's scan, where the dropout tests cut the LiDAR for 2 s.
+  static FlyOptions WithDropout() {
+    const nlohmann::json& scan = clean_["instances"][0]["scan"];
+    FlyOptions options = OnTheEstimate();
+    options.lidar_dropout_start = 0.5 * (scan["start"].get<double>() + scan["end"].get<double>());
+    options.lidar_dropout_seconds = 2.0;
+    return options;
   }
   static void TearDownTestSuite() { fs::remove_all(root_); }
   // Flies `options` into root/name; false when there is no OpenGL context.
   static bool Fly(const FlyOptions& options, const std::string& name, nlohmann::json* j) {
     try {
       *j = RunFly(options, site_, root_ / "plan", root_ / name);
-    } catch (const RenderContextError& e) {
+    } catch (const RenderContextError&) {
       return false;
     }
     return true;
   }
   static fs::path root_, site_;
+  static bool have_context_;
+  static nlohmann::json clean_;
 };
 fs::path FlyOnEstimate::root_, FlyOnEstimate::site_;
+bool FlyOnEstimate::have_context_ = false;
+nlohmann::json FlyOnEstimate::clean_;
 
 TEST_F(FlyOnEstimate, MeetsTheBarsOnAColumn) {
-  nlohmann::json j;
-  if (!Fly(OnTheEstimate(), "log", &j)) GTEST_SKIP() << "no EGL/OpenGL context";
+  const nlohmann::json& j = clean_;
   EXPECT_EQ(j["collisions"], 0);
   EXPECT_GT(j["min_clearance"].get<double>(), 0.2);
   EXPECT_TRUE(j["fault"].is_null()) << j["fault"].dump();
@@ -87,12 +103,7 @@ TEST_F(FlyOnEstimate, MeetsTheBarsOnAColumn) {
 // estimator faults and the mission holds instead of flying on, never touching anything; or, had
 // it flown on, within the same bounds.
 TEST_F(FlyOnEstimate, StopsSafelyOnALidarDropout) {
-  nlohmann::json clean;
-  if (!Fly(OnTheEstimate(), "clean", &clean)) GTEST_SKIP() << "no EGL/OpenGL context";
-  const nlohmann::json& scan = clean["instances"][0]["scan"];
-  FlyOptions options = OnTheEstimate();
-  options.lidar_dropout_start = 0.5 * (scan["start"].get<double>() + scan["end"].get<double>());
-  options.lidar_dropout_seconds = 2.0;
+  const FlyOptions options = WithDropout();
   nlohmann::json j;
   ASSERT_TRUE(Fly(options, "dropout", &j));
   EXPECT_EQ(j["collisions"], 0);
@@ -113,6 +124,25 @@ TEST_F(FlyOnEstimate, StopsSafelyOnALidarDropout) {
   }
 }
 
+// The same dropout answered by landing: down from where the fault left it to just above the
+// floor's inflation, without a contact.
+TEST_F(FlyOnEstimate, LandsOnALidarDropout) {
+  FlyOptions options = WithDropout();
+  options.fault_action = "land";
+  nlohmann::json j;
+  ASSERT_TRUE(Fly(options, "land", &j));
+  ASSERT_FALSE(j["fault"].is_null());
+  EXPECT_EQ(j["fault"]["action"], "land");
+  EXPECT_EQ(j["collisions"], 0);
+  EXPECT_GT(j["min_clearance"].get<double>(), 0.2);
+  const double from = j["fault"]["position"][2].get<double>(), to = j["fault"]["landed_at"][2].get<double>();
+  EXPECT_LT(to, from - 0.5);  // the column's scan flies at ≥ 0.8 m over a floor at 0
+  EXPECT_LT(to, 0.6);
+  const std::vector<TimedPose> body = ReadTum(root_ / "land" / "body_gt.tum");
+  ASSERT_FALSE(body.empty());
+  EXPECT_NEAR(body.back().pose.translation.z(), to, 0.1);  // it came down there
+}
+
 // Turn-on biases at the BMI088 data sheet's worst case (zero-g offset ±20 mg, zero-rate offset
 // ±1 °/s) as the per-axis σ, the filter's P₀ set to the same data sheet figures: it flies within
 // the bars, or stops safely saying why.
@@ -123,7 +153,7 @@ TEST_F(FlyOnEstimate, CopesWithWorstCaseImuBiases) {
   options.localization.init_sigma_accel_bias = options.imu.accel_initial_bias;
   options.localization.init_sigma_gyro_bias = options.imu.gyro_initial_bias;
   nlohmann::json j;
-  if (!Fly(options, "biased", &j)) GTEST_SKIP() << "no EGL/OpenGL context";
+  ASSERT_TRUE(Fly(options, "biased", &j));
   EXPECT_EQ(j["collisions"], 0);
   EXPECT_GT(j["min_clearance"].get<double>(), 0.2);
   std::printf("worst-case biases: body APE %.4f m, %.3f deg; tracking APE %.4f m; fault %s\n",
