@@ -3,9 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <functional>
 #include <limits>
-#include <map>
 #include <memory>
 #include <random>
 
@@ -15,8 +13,6 @@
 #include "capture/rig.h"
 #include "core/error.h"
 #include "core/fs.h"
-#include "core/log.h"
-#include "core/stats.h"
 #include "datasets/capture_log.h"
 #include "datasets/point_cloud.h"
 #include "datasets/site.h"

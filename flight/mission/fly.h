@@ -1,7 +1,9 @@
 // The `fly` stage: the closed-loop mission over a plan. Per instance, Check&Replan of the scan
 // path, the transit to it, exploration with the simulated LiDAR until α ≥ τ, then the scan, all planned by the
-// trajectory optimiser and flown by the tracker on the quadrotor model; the flight becomes a
-// capture log (frames only during scans) with the reference, tracking, collision and coverage figures.
+// trajectory optimiser and flown by the tracker on the quadrotor model (on the true state, or on
+// the ESKF's estimate from the simulated IMU and LiDAR: `estimator`); the flight becomes a capture
+// log (frames only during scans) with the reference, tracking, estimate, collision and coverage figures.
+// The mission's states are mission/mission.h's `Mission`.
 #pragma once
 
 #include <filesystem>
