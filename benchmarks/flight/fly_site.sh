@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
 # The inspection flight over a generated site (preset small or paper, seed 1) from its LiDAR survey
 # map: site, survey, plan and fly, then flight.json with the plan's summary, the wall-clock times
-# and the machine, written to benchmarks/results/fly_<preset>.json.
-# Usage: benchmarks/flight/fly_site.sh [preset] [build dir] [work dir]
+# and the machine, written to benchmarks/results/fly_<preset>.json. ESTIMATOR=eskf flies on the
+# ESKF's estimate instead of the truth and writes fly_<preset>_eskf.json.
+# Usage: [ESTIMATOR=truth|eskf] benchmarks/flight/fly_site.sh [preset] [build dir] [work dir]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
 preset=${1:-small}
 build=$(cd "${2:-$root/build}" && pwd)
 work=${3:-$(mktemp -d "/tmp/mavis_fly_$preset.XXXXXX")}
 mavis="$build/mavis"
+estimator=${ESTIMATOR:-truth}
 mkdir -p "$work"
 cd "$work"
 load_start=$(cut -d' ' -f1 /proc/loadavg)
@@ -18,11 +20,11 @@ ts=$(date +%s.%N)
 t0=$(date +%s.%N)
 "$mavis" --quiet plan --site site --out plan
 t1=$(date +%s.%N)
-"$mavis" --quiet fly --site site --plan plan --out log --camera-scale 0.25 --fps 1 --subframes 2
+"$mavis" --quiet fly --site site --plan plan --out log --camera-scale 0.25 --fps 1 --subframes 2 --estimator "$estimator"
 t2=$(date +%s.%N)
 load_end=$(cut -d' ' -f1 /proc/loadavg)
 cpu=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
-out="$root/benchmarks/results/fly_$preset.json"
+out="$root/benchmarks/results/fly_$preset$([ "$estimator" = truth ] || echo "_$estimator").json"
 python3 - "$ts" "$t0" "$t1" "$t2" "$cpu" "$(nproc)" "$load_start" "$load_end" "$preset" > "$out.tmp" <<'PY'
 import json, sys
 ts, t0, t1, t2 = map(float, sys.argv[1:5])
