@@ -296,7 +296,7 @@ class Segmenter {
   void MergeWalls();
   void AbsorbIntoWalls();
   void FindColumns(bool split);
-  bool InWallSlab(const Eigen::Vector3d& p) const;
+  bool InWallSlab(const std::vector<int>& voxels, const Eigen::Vector3d& mean) const;
   bool ColumnFromVoxels(const std::vector<int>& voxels);
   std::vector<std::vector<int>> Clusters(const std::vector<int>& voxels) const;
   std::vector<std::vector<int>> SplitByVerticalOccupancy(const std::vector<int>& voxels) const;
@@ -535,7 +535,7 @@ bool Segmenter::ColumnFromVoxels(const std::vector<int>& voxels) {
   // (in a 4 m hall a floor-to-roof column reaches only 79 % of the span below a 0.85 m band).
   const double reach = span - (roof_found_ ? std::min(o_.roof_band, 0.5 * span) : 0.0);
   if (span < o_.min_room_height || z_max - z_min < o_.column_min_height_ratio * reach) return false;
-  if (InWallSlab(mean)) return false;
+  if (InWallSlab(voxels, mean)) return false;
   Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
   for (int v : voxels) {
     const Eigen::Vector3d d = vox_.centre[v].cast<double>() - mean;
@@ -569,7 +569,7 @@ bool Segmenter::ColumnFromVoxels(const std::vector<int>& voxels) {
   return true;
 }
 
-bool Segmenter::InWallSlab(const Eigen::Vector3d& p) const {
+bool Segmenter::InWallSlab(const std::vector<int>& voxels, const Eigen::Vector3d& p) const {
   // The end of a free-standing wall and the jambs of its openings are narrow vertical faces
   // inside the wall's slab, square to it (so not absorbed into it): not columns. A pilaster
   // stands in front of the face, on the room's side. Of a wall seen from one side only, the
@@ -588,6 +588,16 @@ bool Segmenter::InWallSlab(const Eigen::Vector3d& p) const {
       above = floor_above && !floor_below ? front : back;
     }
     if (d >= w.face_lo - below && d <= w.face_hi + above) return true;
+    // Or most of it lies between the faces (a wall's end, its cluster's centre pulled outside
+    // by the corners); a pilaster stands out of the face by its depth.
+    if (w.two_faces) {
+      std::size_t inside = 0;
+      for (int v : voxels) {
+        const double dv = n.dot(vox_.centre[v].cast<double>()) + w.plane(3);
+        inside += dv >= w.face_lo - o_.voxel_size && dv <= w.face_hi + o_.voxel_size;
+      }
+      if (static_cast<double>(inside) >= 0.7 * static_cast<double>(voxels.size())) return true;
+    }
   }
   return false;
 }
