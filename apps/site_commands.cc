@@ -12,13 +12,13 @@ namespace mavis {
 namespace {
 
 void Setup(CLI::App& app) {
-  auto* site = app.add_subcommand("site", "Synthetic buildings (presets paper, tunnel, small)");
+  auto* site = app.add_subcommand("site", "Synthetic buildings (presets paper, tunnel, small, random)");
   site->require_subcommand(1);
   auto* gen = site->add_subcommand("generate", "Write a preset site: DIR/mesh.ply, DIR/site.json, DIR/materials/");
   auto opts = std::make_shared<SiteOptions>();
   auto out = std::make_shared<std::string>();
-  gen->add_option("--preset", opts->preset, "paper | tunnel | small")->capture_default_str();
-  gen->add_option("--seed", opts->seed, "Layout seed (jitter, openings, clutter)")->capture_default_str();
+  gen->add_option("--preset", opts->preset, "paper | tunnel | small | random")->capture_default_str();
+  gen->add_option("--seed", opts->seed, "Layout seed (jitter, openings, clutter; random: the whole layout)")->capture_default_str();
   gen->add_option("--out", *out, "Output folder (replaced atomically)")->required()->check(OutputDir());
   gen->add_flag("--texture-poor-walls", opts->texture_poor_walls, "Plain white walls (hard for reconstruction)");
   gen->add_option("--texture-size", opts->texture_size, "Texture tile side in pixels (power of two)")
