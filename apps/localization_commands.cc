@@ -1,12 +1,18 @@
-// `mavis localize`: the onboard ESKF (IMU + LiDAR against the prior map) over a capture log.
+// `mavis localize`: the onboard ESKF (IMU + LiDAR against the prior map) over a capture log;
+// `mavis relocalize`: the pose of one scan in the prior map with no initial guess.
+#include <iostream>
 #include <memory>
 #include <tuple>
 
+#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 
 #include "apps/command.h"
 #include "core/error.h"
+#include "core/fs.h"
+#include "datasets/point_cloud.h"
 #include "flight/localization/localize.h"
+#include "flight/localization/relocalize.h"
 
 namespace mavis {
 namespace {
@@ -61,6 +67,55 @@ void Setup(CLI::App& app) {
 }
 
 MAVIS_COMMAND(45, Setup);
+
+struct RelocalizeCommandOptions {
+  std::string map, scan, out;
+  std::string gravity = "0,0,-1";
+  double density = 400.0;
+  RelocalizerOptions relocalizer;
+};
+
+void SetupRelocalize(CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "relocalize", "Global relocalisation: the pose of one LiDAR scan (or a short local map) in the prior map, no initial guess");
+  auto o = std::make_shared<RelocalizeCommandOptions>();
+  RelocalizerOptions& r = o->relocalizer;
+  cmd->add_option("--map", o->map, "Prior map: map.ply of `mavis survey` (or .pcd), or a site folder (mesh sampled)")
+      ->required();
+  cmd->add_option("--scan", o->scan, "Scan (.ply/.pcd, x y z in the sensor frame), e.g. a capture log's lidar/NNNNNN.ply")
+      ->required();
+  cmd->add_option("--gravity", o->gravity, "Gravity in the scan's frame, GX,GY,GZ (any length; the default is a level sensor)")
+      ->capture_default_str();
+  cmd->add_option("--out", o->out, "Also write the result JSON to this file")->check(OutputFile());
+  cmd->add_option("--map-density", o->density, "Points per m² when --map is a site folder")->capture_default_str()->check(AtLeast(1));
+  cmd->add_option("--grid-resolution", r.grid_resolution, "Cell of the finest match grid, m")->capture_default_str();
+  cmd->add_option("--max-range", r.max_range, "Scan points used up to this horizontal range, m")->capture_default_str();
+  cmd->add_option("--min-fitness", r.min_fitness, "Share of scan points on the map to accept a pose")->capture_default_str();
+  cmd->callback([o] {
+    RequireExisting(o->map, "--map");
+    RequireExisting(o->scan, "--scan");
+    o->relocalizer.Check();
+    const std::vector<double> g = ParseNumbers(o->gravity, 3, "--gravity");
+    const Eigen::Vector3d gravity(g[0], g[1], g[2]);
+    MAVIS_CHECK_INPUT(gravity.norm() > 1e-9, "--gravity: {} is zero", o->gravity);
+    const std::vector<Eigen::Vector3f> scan = ReadCloud(o->scan).points;
+    const Relocalizer relocalizer(ReadPriorMap(o->map, o->density), o->relocalizer);
+    const RelocalizationResult res = relocalizer.Relocalize(scan, gravity);
+    const Eigen::Vector3d& t = res.map_from_scan.translation;
+    const Eigen::Quaterniond& q = res.map_from_scan.rotation;
+    const nlohmann::json out = {
+        {"accepted", res.accepted}, {"reason", res.reason},
+        // world_from_sensor as TUM order (tx ty tz qx qy qz qw): the best rejected pose when not accepted.
+        {"map_from_scan", {t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w()}},
+        {"fitness", res.fitness}, {"second_fitness", res.second_fitness}, {"match_score", res.match_score},
+        {"second_match_score", res.second_match_score}, {"scan_points", res.scan_points}, {"seconds", res.seconds}};
+    if (!o->out.empty()) WriteFileAtomic(o->out, out.dump(1) + "\n");
+    std::cout << out.dump(1) << "\n";
+    if (!res.accepted) spdlog::warn("relocalize: no pose accepted: {}", res.reason);
+  });
+}
+
+MAVIS_COMMAND(46, SetupRelocalize);
 
 }  // namespace
 }  // namespace mavis
