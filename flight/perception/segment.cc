@@ -244,7 +244,7 @@ struct Wall {
   std::vector<int> voxels;
   double s_min, s_max, z_min, z_max;  // extent along the wall (s) and in height
   double d_min, d_max;                // signed distances to the plane (both faces of a wall)
-  bool two_faces = false;             // merged from two opposite faces (else one face seen)
+  bool two_faces = false;             // two faces with the room on both sides (else one face, perhaps seen twice)
   double face_lo = 0, face_hi = 0;    // signed distances of the faces (medians either side of the middle)
 };
 
