@@ -779,22 +779,25 @@ void Segmenter::FindWalls() {
       for (const auto& [k, rows] : low) {
         if (rows.size() >= 2) walled.insert(k);
       }
+      // Kept stretches, decided once per stretch (not per voxel): walled ones, and lintels
+      // (gaps of at most 5 m between runs of at least 2 m of walled stretches).
       const int run = static_cast<int>(std::ceil(2.0 / cell)), span = static_cast<int>(std::ceil(5.0 / cell));
       auto run_from = [&](int k, int step) {
         int n = 0;
         while (walled.count(k + step * n)) ++n;
         return n;
       };
-      auto lintel = [&](int k) {
-        const auto right = walled.upper_bound(k);
-        if (right == walled.end() || right == walled.begin()) return false;
-        const int left = *std::prev(right);
-        return *right - left <= span && run_from(left, -1) >= run && run_from(*right, +1) >= run;
-      };
+      std::set<int> keep_stretch = walled;
+      for (auto it = walled.begin(); it != walled.end() && std::next(it) != walled.end(); ++it) {
+        const int left = *it, right = *std::next(it);
+        if (right - left > 1 && right - left <= span && run_from(left, -1) >= run && run_from(right, +1) >= run) {
+          for (int k = left + 1; k < right; ++k) keep_stretch.insert(k);
+        }
+      }
       std::vector<int> kept;
       for (int v : inliers) {
         const int k = static_cast<int>(std::floor(u.dot(vox_.centre[v].cast<double>()) / cell));
-        if (walled.count(k) || lintel(k)) {
+        if (keep_stretch.count(k)) {
           kept.push_back(v);
         } else {
           state_[v] = kNotWall;
