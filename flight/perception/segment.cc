@@ -1127,13 +1127,13 @@ void Segmenter::Finish() {
     for (std::size_t v = 0; v < state_.size(); ++v) {
       if (in_roof_band_[v] && state_[v] != kWall && state_[v] != kColumn) band.push_back(static_cast<int>(v));
     }
-    auto touches = [&](int v) {
+    std::vector<std::uint8_t> touches(vox_.centre.size(), 0);  // within two voxels of the roof cloth
+    for (int v : band) {
       const Eigen::Vector3f& c = vox_.centre[v];
-      return RoofZ(c.x(), c.y()) - c.z() < 2 * o_.voxel_size;
-    };
-    for (int v : band) attached[v] = touches(v);  // fragments too small to cluster
+      touches[v] = attached[v] = RoofZ(c.x(), c.y()) - c.z() < 2 * o_.voxel_size;  // fragments too small to cluster
+    }
     for (const auto& cluster : Clusters(band)) {
-      const bool roof = std::any_of(cluster.begin(), cluster.end(), touches);
+      const bool roof = std::any_of(cluster.begin(), cluster.end(), [&](int v) { return touches[v] != 0; });
       for (int v : cluster) attached[v] = roof;
     }
   }
